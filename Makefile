@@ -1,0 +1,28 @@
+# Quick start: `make demo` and `make test` on a fresh machine.
+PY ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test test-fast bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[test]'
+	touch $(STAMP)
+
+demo: $(STAMP)
+	MPLBACKEND=Agg $(BIN)/python scripts/demo.py
+
+test: $(STAMP)
+	MPLBACKEND=Agg $(BIN)/python -m pytest -q -ra
+
+test-fast: $(STAMP)
+	MPLBACKEND=Agg $(BIN)/python -m pytest -q -m "not slow"
+
+bench: $(STAMP)
+	for f in scripts/bench/*.py; do MPLBACKEND=Agg $(BIN)/python $$f || exit 1; done
+
+clean:
+	rm -rf out build *.egg-info .pytest_cache

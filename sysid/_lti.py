@@ -1,0 +1,104 @@
+"""The one place where the toolbox talks to python-control's LTI objects.
+
+The toolbox keeps time along rows, ``(n_samples, n_channels)``, like CSV files and pandas; python-control keeps
+channels first.  The transposition happens here and nowhere else (``../shared/docs/style.md``, habit 1).
+Frequency responses are returned as ``(n_omega, n_outputs, n_inputs)`` complex arrays.
+"""
+from __future__ import annotations
+
+import numpy as np
+import control
+import scipy.linalg
+
+from ._util import check_finite_array
+
+__all__ = ["freqresp", "simulate", "as_statespace", "is_discrete", "io_names"]
+
+
+def is_discrete(sys) -> bool:
+    """True for a sampled model (``dt > 0`` or ``dt is True``)."""
+    dt = sys.dt
+    return dt is not None and dt is not False and dt != 0
+
+
+def as_statespace(sys) -> control.StateSpace:
+    """A ``StateSpace`` copy of *sys* keeping ``dt`` and signal names (MIMO tf->ss needs slycot)."""
+    if isinstance(sys, control.StateSpace):
+        return sys
+    if isinstance(sys, control.TransferFunction):
+        ss = control.tf2ss(sys, inputs=sys.input_labels, outputs=sys.output_labels)
+        return ss
+    raise TypeError(f"model must be a python-control StateSpace or TransferFunction, got {type(sys).__name__}")
+
+
+def io_names(sys) -> tuple[list[str], list[str]]:
+    """(input names, output names) of *sys*."""
+    return list(sys.input_labels), list(sys.output_labels)
+
+
+def freqresp(sys, omega) -> np.ndarray:
+    """Frequency response of *sys* at *omega* [rad/s], shape ``(n_omega, n_outputs, n_inputs)``.
+
+    Continuous models are evaluated at ``s = j omega``, sampled ones at ``z = exp(j omega dt)``.  State-space models
+    are evaluated by a Hessenberg-free dense solve per frequency (fine for the orders used here).
+    """
+    omega = check_finite_array("omega", omega, ndim=1)
+    if is_discrete(sys):
+        dt = 1.0 if sys.dt is True else float(sys.dt)
+        x = np.exp(1j * omega * dt)
+    else:
+        x = 1j * omega
+    if isinstance(sys, control.StateSpace):
+        A, B, C, D = (np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+        n = A.shape[0]
+        out = np.empty((len(omega), C.shape[0], B.shape[1]), dtype=complex)
+        if n == 0:
+            out[:] = D
+            return out
+        # Eigen-decomposition is fast but fragile for defective A; use a Schur form: A = Z T Z^H.
+        T, Z = scipy.linalg.schur(A, output="complex")
+        Bt = Z.conj().T @ B
+        Ct = C @ Z
+        eye = np.eye(n)
+        for k, xk in enumerate(x):
+            out[k] = Ct @ scipy.linalg.solve_triangular(xk * eye - T, Bt) + D
+        return out
+    if isinstance(sys, control.TransferFunction):
+        ny, nu = sys.noutputs, sys.ninputs
+        out = np.empty((len(omega), ny, nu), dtype=complex)
+        for i in range(ny):
+            for j in range(nu):
+                out[:, i, j] = np.polyval(sys.num[i][j], x) / np.polyval(sys.den[i][j], x)
+        return out
+    if isinstance(sys, control.FrequencyResponseData):
+        return np.moveaxis(np.asarray(sys(x if is_discrete(sys) else 1j * omega, squeeze=False)), -1, 0)
+    raise TypeError(f"model must be a python-control LTI object, got {type(sys).__name__}")
+
+
+def simulate(sys, u, x0=None) -> np.ndarray:
+    """Simulate a *sampled* model with input ``u`` of shape (n_samples, n_inputs); returns (n_samples, n_outputs).
+
+    Zero initial state unless *x0* is given.  The caller's *u* is not modified.
+    """
+    if not is_discrete(sys):
+        raise ValueError("simulate needs a sampled model (dt > 0); discretise a continuous model first "
+                         "(control.sample_system)")
+    ss = as_statespace(sys)
+    u = check_finite_array("u", u)
+    if u.ndim == 1:
+        u = u[:, None]
+    if u.shape[1] != ss.ninputs:
+        raise ValueError(f"u must have {ss.ninputs} columns (model inputs), got {u.shape[1]}")
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (ss.A, ss.B, ss.C, ss.D))
+    n = A.shape[0]
+    if n == 0:
+        return u @ D.T
+    x = np.zeros(n) if x0 is None else check_finite_array("x0", x0, ndim=1)
+    # state recursion in blocks: X = [x(0..N-1)], computed by scipy.signal.lfilter would be unstable for high
+    # orders; a plain loop on precomputed B u keeps it exact.
+    Bu = u @ B.T
+    X = np.empty((u.shape[0], n))
+    for k in range(u.shape[0]):
+        X[k] = x
+        x = A @ x + Bu[k]
+    return X @ C.T + u @ D.T

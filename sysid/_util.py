@@ -1,0 +1,130 @@
+"""Small shared helpers: argument checks, atomic file output, array copies.
+
+Used everywhere in the package so that error messages read alike: they name the argument, the expectation and
+what came instead (``../shared/docs/style.md``, habit 6).
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+
+__all__ = [
+    "check_positive", "check_nonnegative", "check_finite_array", "check_int", "check_choice",
+    "as_float_matrix", "atomic_write", "atomic_path", "describe",
+]
+
+
+def describe(value) -> str:
+    """Short text for *value* in an error message."""
+    if isinstance(value, np.ndarray):
+        return f"array of shape {value.shape} and dtype {value.dtype}"
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def check_positive(name: str, value, *, allow_inf: bool = False) -> float:
+    """Return *value* as float, raising ``ValueError`` naming *name* unless it is finite and > 0."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a positive number, got {describe(value)}") from None
+    if not (v > 0) or (not allow_inf and not np.isfinite(v)):
+        raise ValueError(f"{name} must be a finite number > 0, got {describe(value)}")
+    return v
+
+
+def check_nonnegative(name: str, value) -> float:
+    """Return *value* as float, raising ``ValueError`` unless it is finite and >= 0."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a non-negative number, got {describe(value)}") from None
+    if not np.isfinite(v) or v < 0:
+        raise ValueError(f"{name} must be a finite number >= 0, got {describe(value)}")
+    return v
+
+
+def check_int(name: str, value, *, minimum: int | None = None) -> int:
+    """Return *value* as int, raising ``TypeError``/``ValueError`` naming *name*."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        if isinstance(value, (float, np.floating)) and float(value).is_integer():
+            value = int(value)
+        else:
+            raise TypeError(f"{name} must be an integer, got {describe(value)}")
+    value = int(value)
+    if minimum is not None and value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value}")
+    return value
+
+
+def check_choice(name: str, value, choices) -> str:
+    """Raise ``ValueError`` unless *value* is one of *choices* (no silent fall-back to a default)."""
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {sorted(choices)!r}, got {describe(value)}")
+    return value
+
+
+def check_finite_array(name: str, value, *, ndim: int | None = None, dtype=float) -> np.ndarray:
+    """Return a *copy* of *value* as an array of *dtype*, raising unless every entry is finite."""
+    try:
+        arr = np.array(value, dtype=dtype, copy=True)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be numeric, got {describe(value)}") from None
+    if ndim is not None and arr.ndim != ndim:
+        raise ValueError(f"{name} must be {ndim}-dimensional, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        bad = np.argwhere(~np.isfinite(arr))[0]
+        raise ValueError(f"{name} must be finite, got {arr[tuple(bad)]!r} at index {tuple(int(b) for b in bad)}")
+    return arr
+
+
+def as_float_matrix(name: str, value, n_rows: int | None = None) -> np.ndarray:
+    """Copy *value* into a float array of shape (n_samples, n_channels); 1-D input is one channel."""
+    arr = check_finite_array(name, value)
+    if arr.ndim == 1:
+        arr = arr[:, None]
+    if arr.ndim != 2:
+        raise ValueError(f"{name} must be 1-D or 2-D (n_samples, n_channels), got shape {arr.shape}")
+    if n_rows is not None and arr.shape[0] != n_rows:
+        raise ValueError(f"{name} must have {n_rows} rows (samples), got {arr.shape[0]}")
+    return arr
+
+
+@contextlib.contextmanager
+def atomic_path(path, *, force: bool = True, suffix: str | None = None) -> Iterator[Path]:
+    """Yield a temporary path beside *path*; on success rename it onto *path*, on error remove it.
+
+    Outputs are written whole or not at all.  With ``force=False`` an existing *path* raises ``FileExistsError``.
+    """
+    path = Path(path)
+    if not force and path.exists():
+        raise FileExistsError(f"output {str(path)!r} exists; pass force=True (CLI: --force) to overwrite it")
+    directory = path.parent if str(path.parent) else Path(".")
+    if not directory.is_dir():
+        raise FileNotFoundError(f"output directory {str(directory)!r} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix if suffix is not None else path.suffix,
+                               dir=directory)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        os.replace(tmp_path, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            tmp_path.unlink()
+        raise
+
+
+def atomic_write(path, text: str | bytes, *, force: bool = True) -> Path:
+    """Write *text* to *path* atomically (temporary file + rename)."""
+    with atomic_path(path, force=force) as tmp:
+        if isinstance(text, bytes):
+            tmp.write_bytes(text)
+        else:
+            tmp.write_text(text, encoding="utf-8")
+    return Path(path)

@@ -1,0 +1,55 @@
+"""The ``sysid`` command line.
+
+Each module in this package defines ``register(subparsers)``, which adds one sub-command and sets its handler
+through ``parser.set_defaults(func=...)``; the handler takes the parsed arguments and returns an exit code (or None
+for 0).  Errors become one line on stderr: exit code 2 for usage errors (bad option values), 1 for data errors
+(unreadable or unusable files, solver failures).  ``--debug`` shows the traceback instead.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import sys
+
+__all__ = ["main", "build_parser"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="sysid", description="Identification for control of process plants.")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for mod in sorted(m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_")):
+        module = importlib.import_module(f"{__name__}.{mod}")
+        module.register(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``sysid`` console script; returns the exit code."""
+    from .._errors import DataError, SolverError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help(sys.stderr)
+        return 2
+    try:
+        rc = args.func(args)
+    except Exception as exc:  # one line, no traceback, unless --debug
+        if args.debug:
+            raise
+        if isinstance(exc, (DataError, SolverError, OSError, UnicodeDecodeError)):
+            code = 1
+        elif isinstance(exc, (ValueError, TypeError, KeyError)):
+            code = 2
+        else:
+            code = 1
+        msg = str(exc).replace("\n", " ") or type(exc).__name__
+        print(f"sysid {args.command}: error: {msg}", file=sys.stderr)
+        return code
+    return 0 if rc is None else int(rc)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
