@@ -31,8 +31,14 @@ __all__: list[str] = ["paper"]
 for _m in _MODULES:
     if importlib.util.find_spec(f"{__name__}.{_m}") is None:  # transitional: module not written yet
         continue
-    _mod = importlib.import_module(f"{__name__}.{_m}")
-    for _name in _mod.__all__:
+    try:  # transitional while modules are being written in parallel; becomes strict imports
+        _mod = importlib.import_module(f"{__name__}.{_m}")
+        _names = [n for n in _mod.__all__ if hasattr(_mod, n)]
+    except Exception as _exc:  # noqa: BLE001
+        import warnings
+        warnings.warn(f"sysid.{_m} failed to import: {_exc!r}", ImportWarning, stacklevel=1)
+        continue
+    for _name in _names:
         globals()[_name] = getattr(_mod, _name)
         __all__.append(_name)
 

@@ -1,0 +1,83 @@
+"""``sysid preprocess DATA --inputs ... --outputs ... [steps] -o clean.csv``: apply preprocessing steps.
+
+The steps run in the paper's order (method.md §2): shift, detrend / remove means, scale, highpass, decimate.
+The history of what was done is written beside the CSV as JSON (``--history``).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ._common import add_data_args, add_output_args, load_data, write_json_output
+
+
+def _floats(text, what):
+    try:
+        return [float(s) for s in text.split(",")]
+    except ValueError:
+        raise ValueError(f"{what} must be comma-separated numbers, got {text!r}") from None
+
+
+def register(sub) -> None:
+    p = sub.add_parser("preprocess", help="clean and filter a log, write a CSV",
+                       description="Read a plant log, apply preprocessing steps, write the cleaned CSV.")
+    add_data_args(p)
+    p.add_argument("--shift", help="delays in samples: one number, or n_outputs*n_inputs numbers row by row")
+    p.add_argument("--estimate-delays", action="store_true", help="estimate the delays and shift by them")
+    p.add_argument("--detrend", choices=["none", "constant", "linear"], default="constant",
+                   help="trend removed (default: constant, i.e. the means)")
+    p.add_argument("--output-scale", help="L of eq. (18), diagonal: ys = L y (comma-separated)")
+    p.add_argument("--input-scale", help="R of eq. (18), diagonal: us = R^-1 u (comma-separated)")
+    p.add_argument("--highpass", choices=["none", "paper"], default="none",
+                   help="apply the paper's drift filter GF(s) = ((s+3.162e-5)/(s+3.162e-4))^4")
+    p.add_argument("--highpass-pole", type=float, help="pole of a general highpass shelf [rad/s]")
+    p.add_argument("--highpass-zero", type=float, help="zero of a general highpass shelf [rad/s]")
+    p.add_argument("--highpass-order", type=int, default=4)
+    p.add_argument("--decimate", type=int, help="keep every k-th sample after anti-aliasing")
+    p.add_argument("--history", help="write the preprocessing history as JSON to this file")
+    add_output_args(p, help="cleaned CSV")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from .. import _preprocess as pp
+    from .._io import write_csv
+    from pathlib import Path
+
+    if not args.force:
+        for target in [args.output] + ([args.history] if args.history else []):
+            if Path(target).exists():
+                raise FileExistsError(f"output {target!r} exists; pass --force to overwrite it")
+    data = load_data(args)
+    if args.shift and args.estimate_delays:
+        raise ValueError("give --shift or --estimate-delays, not both")
+    if args.estimate_delays:
+        est = pp.estimate_delays(data)
+        print(est.summary())
+        data = pp.shift(data, est.delays)
+    elif args.shift:
+        vals = _floats(args.shift, "--shift")
+        d = vals[0] if len(vals) == 1 else np.reshape(vals, (data.n_outputs, data.n_inputs))
+        data = pp.shift(data, d)
+    if args.detrend != "none":
+        data = pp.detrend(data, kind=args.detrend)
+    if args.output_scale or args.input_scale:
+        L = _floats(args.output_scale, "--output-scale") if args.output_scale else None
+        R = _floats(args.input_scale, "--input-scale") if args.input_scale else None
+        data = pp.scale(data, output_scale=L, input_scale=R)
+    if args.highpass == "paper" or args.highpass_pole is not None:
+        kw = {}
+        if args.highpass_pole is not None:
+            kw = dict(pole=args.highpass_pole, order=args.highpass_order)
+            if args.highpass_zero is not None:
+                kw["zero"] = args.highpass_zero
+            else:
+                raise ValueError("--highpass-pole needs --highpass-zero")
+        data = pp.highpass(data, **kw)
+    if args.decimate:
+        data = pp.decimate(data, args.decimate)
+    write_csv(args.output, data, force=True)
+    if args.history:
+        write_json_output(args.history, data.history, force=True)
+    print(data.summary())
+    print(f"wrote {args.output}")
+    return 0
