@@ -1,0 +1,322 @@
+"""One-report check of a closed loop: stability, step responses, ISE, |u| peak, robust stability, margins.
+
+Used for every controller the package produces and for the paper's printed PI (eq. 22) alike, so that numbers
+are always compared "evaluated the same way".
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+import control
+
+from sysid._lti import freqresp
+from sysid._util import check_nonnegative, check_positive
+from sysid._delay import delay_weight
+
+from ._lti import (DENSE_OMEGA, as_weight, check_continuous_model, check_omega, check_scaling, check_time_grid,
+                   closed_loop, closed_loop_steps, coupling_matrix, loop_freq, scale_controller, scale_plant,
+                   sigma_max)
+
+__all__ = ["check", "CheckResult", "nyquist_count"]
+
+#: reference-check time grid (column_paper_numbers.json "how": 0..30000 s on 30001 points)
+DEFAULT_T = (30000.0, 30001)
+
+
+@dataclass(eq=False)
+class CheckResult:
+    """Closed-loop report of :func:`check`; every number is in the units of the evaluated loop (:attr:`units`).
+
+    Attributes
+    ----------
+    stable : bool
+        All closed-loop poles in the open left half plane (``spectral_abscissa < 0``) *and* the argument check
+        on the dense grid counts no right-half-plane pole.
+    poles : ndarray
+        Closed-loop eigenvalues (rad/s), slowest first.
+    spectral_abscissa : float
+        ``max Re(poles)``.
+    n_unstable_nyquist : int
+        Closed-loop right-half-plane poles counted by the multivariable argument principle from
+        ``det(I + G K)(j w)`` on a dense grid (:func:`nyquist_count`); -1 if the count was not an integer.
+    t, y, u, e : ndarray
+        Time grid [s] and unit set-point step responses, arrays ``(n_samples, n_channels, n_references)``.
+    u_peak : float
+        ``max |u(t)|`` over the grid, all channels and references.
+    ise : float
+        ``sum_ik c_ik int e_ik^2 dt`` by the trapezoidal rule, ``c_ii = 1``, ``c_ik = coupling_weight``.
+    ise_matrix : ndarray
+        Unweighted ``int e_ik^2 dt`` per (output i, reference k).
+    omega, sigma_T, sigma_S, weight_mag : ndarray
+        The dense grid and ``sigma_max(T)``, ``sigma_max(S)``, ``|l(j w)|`` on it.
+    rs_index : float or None
+        ``max_w sigma_max(T(j w)) |l(j w)|``; robust stability for output-multiplicative uncertainty needs < 1.
+    peak_S, peak_T : float
+        ``max_w sigma_max(S)``, ``max_w sigma_max(T)`` (and ``omega_peak_S``, ``omega_peak_T``).
+    delay_tolerated : float or None
+        Largest ``theta_max`` [s] for which Lundström's 3rd-order delay weight alone keeps ``rs_index < 1``.
+    """
+
+    stable: bool
+    poles: np.ndarray
+    spectral_abscissa: float
+    n_unstable_nyquist: int
+    t: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+    e: np.ndarray
+    u_peak: float
+    ise: float
+    ise_matrix: np.ndarray
+    coupling_weight: float
+    omega: np.ndarray
+    sigma_T: np.ndarray
+    sigma_S: np.ndarray
+    weight_mag: np.ndarray | None
+    rs_index: float | None
+    omega_rs: float | None
+    peak_S: float
+    omega_peak_S: float
+    peak_T: float
+    omega_peak_T: float
+    delay_tolerated: float | None
+    units: str
+    name: str = "controller"
+    extra: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        """The scalar figures as a plain dict (JSON-ready)."""
+        slow = self.poles[:6]
+        return {
+            "name": self.name, "units": self.units, "stable": bool(self.stable),
+            "spectral_abscissa": float(self.spectral_abscissa), "n_unstable_nyquist": int(self.n_unstable_nyquist),
+            "slowest_poles": [[float(p.real), float(p.imag)] for p in slow],
+            "u_peak": float(self.u_peak), "ise": float(self.ise),
+            "ise_matrix": self.ise_matrix.tolist(), "coupling_weight": self.coupling_weight,
+            "rs_index": None if self.rs_index is None else float(self.rs_index),
+            "omega_rs": None if self.omega_rs is None else float(self.omega_rs),
+            "peak_S": float(self.peak_S), "omega_peak_S": float(self.omega_peak_S),
+            "peak_T": float(self.peak_T), "omega_peak_T": float(self.omega_peak_T),
+            "delay_tolerated": None if self.delay_tolerated is None else float(self.delay_tolerated),
+            "t_final": float(self.t[-1]), "n_t": int(self.t.size),
+            "omega_range": [float(self.omega[0]), float(self.omega[-1])], "n_omega": int(self.omega.size),
+        }
+
+    def summary(self) -> str:
+        d = self.as_dict()
+        p = self.poles[:4]
+        poles = ", ".join(f"{z.real:.3g}{z.imag:+.3g}j" if abs(z.imag) > 0 else f"{z.real:.3g}" for z in p)
+        lines = [
+            f"Closed-loop check of {self.name} ({self.units})",
+            f"  stable: {self.stable} (max Re pole {self.spectral_abscissa:.3g} rad/s; argument check: "
+            f"{self.n_unstable_nyquist} RHP poles); slowest poles: {poles}",
+            f"  unit set-point steps on 0..{self.t[-1]:g} s ({self.t.size} points): peak |u| = {self.u_peak:.4g}, "
+            f"ISE = {self.ise:.5g} (coupling weight {self.coupling_weight:g})",
+            f"  max sigma(S) = {self.peak_S:.3g} at {self.omega_peak_S:.3g} rad/s; max sigma(T) = {self.peak_T:.3g} "
+            f"at {self.omega_peak_T:.3g} rad/s",
+        ]
+        if self.rs_index is not None:
+            lines.append(f"  robust stability: max sigma(T)|l| = {self.rs_index:.4g} at {self.omega_rs:.3g} rad/s "
+                         f"({'< 1: robustly stable' if self.rs_index < 1 else '>= 1: NOT certified'}) on "
+                         f"{self.omega.size} points [{self.omega[0]:.3g}, {self.omega[-1]:.3g}] rad/s")
+        if self.delay_tolerated is not None:
+            lines.append(f"  largest delay tolerated (Lundström 3rd-order weight alone): {d['delay_tolerated']:.4g} s")
+        return "\n".join(lines)
+
+    def to_dataframe(self) -> pd.DataFrame:
+        """Step responses, one row per time sample: columns ``y{i}_r{k}``, ``u{j}_r{k}``."""
+        cols = {"t": self.t}
+        for k in range(self.y.shape[2]):
+            for i in range(self.y.shape[1]):
+                cols[f"y{i + 1}_r{k + 1}"] = self.y[:, i, k]
+            for j in range(self.u.shape[1]):
+                cols[f"u{j + 1}_r{k + 1}"] = self.u[:, j, k]
+        return pd.DataFrame(cols)
+
+    def plot(self, ax=None, *, label=None, **kw):
+        """Step responses in the paper's Fig. 7 layout: a grid (outputs + inputs) x references; returns the axes."""
+        return plot_steps([(self.t, self.y, self.u, label or self.name)], ax=ax, **kw)
+
+
+def plot_steps(curves, ax=None, **line_kw):
+    """Draw step responses ``[(t, y, u, label), ...]`` on a ``(ny + nu) x nr`` grid of axes (created if None)."""
+    import matplotlib.pyplot as plt
+
+    t0, y0, u0, _ = curves[0]
+    ny, nr = y0.shape[1], y0.shape[2]
+    nu = u0.shape[1]
+    if ax is None:
+        _, ax = plt.subplots(ny + nu, nr, sharex=True, figsize=(4 * nr, 1.8 * (ny + nu)), squeeze=False)
+    ax = np.asarray(ax).reshape(ny + nu, nr)
+    for t, y, u, label in curves:
+        for k in range(nr):
+            for i in range(ny):
+                ax[i, k].plot(t, y[:, i, k], label=label, **line_kw)
+                ax[i, k].set_ylabel(f"y{i + 1} (r{k + 1} step)")
+            for j in range(nu):
+                ax[ny + j, k].plot(t, u[:, j, k], label=label, **line_kw)
+                ax[ny + j, k].set_ylabel(f"u{j + 1} (r{k + 1} step)")
+    for k in range(nr):
+        ax[-1, k].set_xlabel("time [s]")
+    ax[0, 0].legend(fontsize="small")
+    return ax
+
+
+def nyquist_count(G, K, poles_cl=None, *, points_per_decade: int = 100) -> int:
+    """Number of closed-loop right-half-plane poles by the multivariable argument principle.
+
+    ``det(I + G K)(s) = det(I + D) chi_cl(s) / chi_ol(s)`` with ``chi`` the characteristic polynomials of the
+    closed and open loop.  The phase of ``chi_cl(j w) = chi_ol(j w) det(I + G K)(j w) / det(I + D)`` is followed
+    on a dense log grid (refined until no step exceeds pi/4), and for a real polynomial of degree n without roots on
+    the axis its increase from ``w = 0+`` to ``w = inf`` is ``(pi/2)(n - 2 n_rhp)`` (Zhou, Doyle & Glover 1996,
+    §5.4 generalised Nyquist theorem; Skogestad & Postlethwaite 2005, §4.9).  The loop's own frequency responses
+    carry the count; the open-loop poles enter only through ``chi_ol``.  Returns -1 if the count is not an integer
+    (a pole on or extremely near the axis).
+    """
+    Ag, Bg, Cg, Dg = (np.asarray(m, dtype=float) for m in (G.A, G.B, G.C, G.D))
+    Ak = np.asarray(K.A, dtype=float)
+    lam_ol = np.concatenate([np.linalg.eigvals(Ag) if Ag.size else [], np.linalg.eigvals(Ak) if Ak.size else []])
+    if poles_cl is None:
+        poles_cl = np.linalg.eigvals(closed_loop(G, K)[0])
+    n = len(poles_cl)
+    mags = np.abs(np.concatenate([lam_ol, poles_cl]))
+    mags = mags[mags > 0]
+    lo = 1e-3 * (mags.min() if mags.size else 1.0)
+    hi = 1e3 * (mags.max() if mags.size else 1.0)
+    D = np.asarray(Dg, float) @ np.asarray(K.D, float)
+    det0 = np.linalg.det(np.eye(D.shape[0]) + D)
+    nd = max(int(np.ceil(np.log10(hi / lo))), 1)
+    for ppd in (points_per_decade, 4 * points_per_decade, 16 * points_per_decade):
+        w = np.logspace(np.log10(lo), np.log10(hi), nd * ppd + 1)
+        Gf = freqresp(G, w)
+        Kf = freqresp(K, w)
+        dets = np.linalg.det(np.eye(Gf.shape[1])[None] + Gf @ Kf) / det0
+        phase = np.sum(np.angle(1j * w[:, None] - lam_ol[None, :]), axis=1) if lam_ol.size else np.zeros(w.size)
+        total = phase + np.angle(dets)
+        unw = np.unwrap(total)
+        if np.max(np.abs(np.diff(unw))) < np.pi / 4:
+            break
+    # the grid ends leave out at most ~1e-3 rad per root (lo, hi are 1e3 beyond every pole): rounding absorbs it
+    delta = unw[-1] - unw[0]
+    cnt = (n - 2 * delta / np.pi) / 2
+    r = np.rint(cnt)
+    if abs(cnt - r) > 0.25:
+        return -1
+    return int(r)
+
+
+def _delay_tolerated(sigma_T, omega, *, lo=1e-3, hi=1e6) -> float:
+    """Largest theta with ``max sigma_T |w_theta| < 1`` (Lundström 3rd-order weight), by bisection in log theta."""
+    w1 = delay_weight(1.0, 3)   # w(s; theta) = w(s theta; 1) for a pure delay (r_k = 0)
+
+    def f(theta):
+        return float(np.max(sigma_T * np.abs(freqresp(w1, omega * theta)[:, 0, 0])))
+
+    if f(hi) < 1:
+        return float(hi)
+    if f(lo) >= 1:
+        return 0.0
+    a, b = np.log(lo), np.log(hi)
+    for _ in range(60):
+        m = 0.5 * (a + b)
+        if f(np.exp(m)) < 1:
+            a = m
+        else:
+            b = m
+    return float(np.exp(a))
+
+
+def evaluate_loop(Gs, Ks, *, weight=None, t=None, omega=None, coupling_weight=0.5, name="controller",
+                  units="as given", delay_margin=True, nyquist=True) -> CheckResult:
+    """Core of :func:`check` on an already scaled loop (``Gs``, ``Ks`` StateSpace)."""
+    t, _ = check_time_grid(t)
+    A = closed_loop(Gs, Ks)[0]
+    poles = np.linalg.eigvals(A) if A.size else np.zeros(0, complex)
+    poles = poles[np.argsort(-poles.real)]
+    sa = float(poles.real.max()) if poles.size else -np.inf
+    ncount = nyquist_count(Gs, Ks, poles) if nyquist else -1
+    stable = bool(sa < 0 and (ncount == 0 or not nyquist))
+    y, u, e = closed_loop_steps(Gs, Ks, t)
+    c = coupling_matrix(y.shape[1], coupling_weight)
+    ise_m = np.trapezoid(e ** 2, t, axis=0)
+    ise = float(np.sum(c * ise_m))
+    u_peak = float(np.max(np.abs(u)))
+    Gf = freqresp(Gs, omega)
+    Kf = freqresp(Ks, omega)
+    S, T, _ = loop_freq(Gf, Kf)
+    sT = sigma_max(T)
+    sS = sigma_max(S)
+    wmag = rs = wrs = None
+    if weight is not None:
+        wmag = weight(omega)
+        v = sT * wmag
+        k = int(np.argmax(v))
+        rs, wrs = float(v[k]), float(omega[k])
+    dtol = _delay_tolerated(sT, omega) if (delay_margin and stable) else None
+    kS, kT = int(np.argmax(sS)), int(np.argmax(sT))
+    return CheckResult(stable=stable, poles=poles, spectral_abscissa=sa, n_unstable_nyquist=ncount, t=t, y=y, u=u,
+                       e=e, u_peak=u_peak, ise=ise, ise_matrix=ise_m, coupling_weight=float(coupling_weight),
+                       omega=omega, sigma_T=sT, sigma_S=sS, weight_mag=wmag, rs_index=rs, omega_rs=wrs,
+                       peak_S=float(sS[kS]), omega_peak_S=float(omega[kS]), peak_T=float(sT[kT]),
+                       omega_peak_T=float(omega[kT]), delay_tolerated=dtol, units=units, name=name)
+
+
+def check(plant, controller, weight=None, *, scaling=None, time_grid=None, omega=None, coupling_weight=0.5,
+          name=None) -> CheckResult:
+    """Closed-loop report of *controller* on *plant*: stability, set-point steps, ISE, peak |u|, robustness.
+
+    Parameters
+    ----------
+    plant, controller : control.StateSpace or control.TransferFunction
+        Continuous-time models in the *same* units; the loop is ``u = K (r - y)``.
+    weight : None, SISO python-control model, FrequencyResponseData or (omega, magnitude)
+        Output-multiplicative uncertainty bound ``l_Delta``; gives :attr:`CheckResult.rs_index`.
+    scaling : (L, R) or None
+        Paper eq. (18): ``ys = L y``, ``us = R^-1 u``.  With a scaling the loop is evaluated on
+        ``Gs = L G R``, ``Ks = R^-1 K L^-1`` (method.md §0, convention B: *plant* and *controller* printed
+        unscaled, specifications on the scaled loop); None evaluates the loop as given.
+    time_grid : array, optional
+        Uniform grid from 0 [s] for the unit set-point steps; default 0..30000 s on 30001 points.
+    omega : array, optional
+        Dense frequency grid [rad/s]; default 2000 log-spaced points on [1e-6, 10].
+    coupling_weight : float
+        Weight of the off-diagonal (coupling) squared errors in the ISE (paper section 4.4: 1/2).
+
+    Returns
+    -------
+    CheckResult
+
+    Notes
+    -----
+    ISE by the trapezoidal rule on the samples (the paper's reference check); the design itself uses the exact
+    integral of the piecewise-linear interpolant (:func:`design.qparam_design`).  Step responses are exact at the
+    samples (ZOH discretisation of the closed loop is exact for a step).
+
+    References
+    ----------
+    method.md §9-10; Skogestad & Postlethwaite (2005), §8.5 (robust stability with output multiplicative
+    uncertainty: ``sigma_max(T) |l| < 1``).
+
+    Examples
+    --------
+    >>> import sysid, design
+    >>> r = design.check(sysid.paper.plant(), sysid.paper.pi_controller(), sysid.delay_weight(170, 3),
+    ...                  scaling=sysid.paper.scaling(), time_grid=np.linspace(0, 30000, 3001))
+    >>> r.stable, round(r.rs_index, 2)
+    (True, 0.68)
+    """
+    G = check_continuous_model("plant", plant)
+    K = check_continuous_model("controller", controller)
+    if K.ninputs != G.noutputs or K.noutputs != G.ninputs:
+        raise ValueError(f"controller must be {G.ninputs}x{G.noutputs} (plant inputs x plant outputs) for "
+                         f"the loop u = K (r - y), got {K.noutputs}x{K.ninputs}")
+    L, R = check_scaling(scaling, G.noutputs, G.ninputs)
+    cw = check_nonnegative("coupling_weight", coupling_weight)
+    t = np.linspace(0.0, DEFAULT_T[0], DEFAULT_T[1]) if time_grid is None else time_grid
+    omega = check_omega("omega", omega, DENSE_OMEGA)
+    units = "as given" if scaling is None else "scaled loop Gs = L G R, Ks = R^-1 K L^-1 (eq. 18)"
+    return evaluate_loop(scale_plant(G, L, R), scale_controller(K, L, R), weight=as_weight(weight), t=t,
+                         omega=omega, coupling_weight=cw, units=units,
+                         name=name or getattr(controller, "name", None) or "controller")

@@ -1,0 +1,344 @@
+"""LTI plumbing of the design package: argument checks, scaling, closed loops, step and frequency responses.
+
+Conventions (method.md §0): negative feedback ``u = K (r - y)``; ``S = (I + G K)^-1``, ``T = G K (I + G K)^-1``
+(output sensitivities).  Scaling ``ys = L y``, ``us = R^-1 u`` (paper eq. 18), so that the scaled loop is
+``Gs = L G R`` and ``Ks = R^-1 K L^-1``; ``Gs Ks = L (G K) L^-1`` is a similarity transform of ``G K``, so closed-loop
+poles do not depend on the scaling, while ``|u_s|``, the ISE and ``sigma_max(T) |l|`` do.  Every number the design
+package reports is in the units of the loop it was evaluated on ("scaled" when a ``scaling`` was given).
+
+Time runs along rows: a step response is ``(n_samples, n_outputs, n_references)``; frequency responses are
+``(n_omega, n_outputs, n_inputs)`` as in :func:`sysid._lti.freqresp`.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+import control
+
+from sysid._lti import freqresp, is_discrete
+from sysid._util import check_finite_array, describe
+
+__all__: list[str] = []   # private helpers; the public names live in the other modules
+
+#: default dense grid of the robust-stability check (issue 8: 2000 log-spaced points on [1e-6, 10] rad/s)
+DENSE_OMEGA = (1e-6, 10.0, 2000)
+
+
+def check_continuous_model(name: str, sys, *, square: bool = False) -> control.StateSpace:
+    """Return *sys* (python-control tf or ss, continuous time) as a float ``StateSpace``; raise otherwise."""
+    if not isinstance(sys, (control.StateSpace, control.TransferFunction)):
+        raise TypeError(f"{name} must be a python-control StateSpace or TransferFunction, got {describe(sys)}")
+    if is_discrete(sys):
+        raise ValueError(f"{name} must be a continuous-time model (dt = 0), got dt = {sys.dt!r}")
+    ss = to_statespace(sys)
+    for m, label in ((ss.A, "A"), (ss.B, "B"), (ss.C, "C"), (ss.D, "D")):
+        if not np.all(np.isfinite(np.asarray(m, dtype=float))):
+            raise ValueError(f"{name} has non-finite entries in its {label} matrix")
+    if square and ss.ninputs != ss.noutputs:
+        raise ValueError(f"{name} must be square, got {ss.noutputs} outputs x {ss.ninputs} inputs")
+    return ss
+
+
+def entrywise_statespace(sys) -> control.StateSpace:
+    """Realise a transfer matrix entry by entry (block-diagonal, each entry its own states).
+
+    This is the realisation the paper counts when it calls K0 "of 72nd order" (method.md §8: 3+3+3+3 plant states
+    for eq. 19).  A ``StateSpace`` is returned unchanged.
+    """
+    if isinstance(sys, control.StateSpace):
+        return sys
+    ny, nu = sys.noutputs, sys.ninputs
+    blocks = []
+    for i in range(ny):
+        for j in range(nu):
+            num = np.atleast_1d(np.asarray(sys.num[i][j], dtype=float))
+            den = np.atleast_1d(np.asarray(sys.den[i][j], dtype=float))
+            num = np.trim_zeros(num, "f") if np.any(num) else np.array([0.0])
+            if not np.any(num):
+                continue
+            a, b, c, d = _siso_tf2ss(num, den)
+            blocks.append((i, j, a, b, c, d))
+    n = sum(b[2].shape[0] for b in blocks)
+    A = np.zeros((n, n))
+    B = np.zeros((n, nu))
+    C = np.zeros((ny, n))
+    D = np.zeros((ny, nu))
+    k = 0
+    for i, j, a, b, c, d in blocks:
+        m = a.shape[0]
+        A[k:k + m, k:k + m] = a
+        B[k:k + m, j] = b[:, 0]
+        C[i, k:k + m] = c[0]
+        D[i, j] += d[0, 0]
+        k += m
+    return control.ss(A, B, C, D, inputs=list(sys.input_labels), outputs=list(sys.output_labels))
+
+
+def _siso_tf2ss(num, den):
+    """Observable-canonical-free realisation of a proper SISO tf via scipy (balanced afterwards by scaling)."""
+    import scipy.signal
+
+    if len(num) > len(den):
+        raise ValueError("the model must be proper (numerator degree <= denominator degree)")
+    a, b, c, d = scipy.signal.tf2ss(num, den)
+    if a.size == 0:
+        return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.atleast_2d(d)
+    # diagonal similarity balancing keeps companion forms of slow, widely spread poles well scaled
+    _, (sca, _perm) = scipy.linalg.matrix_balance(a, permute=False, separate=True)
+    a = a * sca[None, :] / sca[:, None]
+    b = b / sca[:, None]
+    c = c * sca[None, :]
+    return a, b, c, np.atleast_2d(d)
+
+
+def to_statespace(sys) -> control.StateSpace:
+    """StateSpace of *sys*; transfer matrices are realised minimally (slycot) when possible, else entrywise."""
+    if isinstance(sys, control.StateSpace):
+        return sys
+    try:
+        ss = control.tf2ss(sys)
+    except Exception:  # pragma: no cover - slycot missing or failed; the entrywise form is exact anyway
+        ss = entrywise_statespace(sys)
+    return control.ss(ss.A, ss.B, ss.C, ss.D, inputs=list(sys.input_labels), outputs=list(sys.output_labels))
+
+
+def check_scaling(scaling, n_y: int, n_u: int):
+    """``(L, R)`` as float arrays (``None`` -> identities); L is ``n_y x n_y``, R is ``n_u x n_u``, both invertible."""
+    if scaling is None:
+        return np.eye(n_y), np.eye(n_u)
+    try:
+        L, R = scaling
+    except (TypeError, ValueError):
+        raise TypeError(f"scaling must be a pair (L, R) of matrices (eq. 18: ys = L y, us = R^-1 u), "
+                        f"got {describe(scaling)}") from None
+    L = check_finite_array("scaling L", L)
+    R = check_finite_array("scaling R", R)
+    if L.ndim == 1:
+        L = np.diag(L)
+    if R.ndim == 1:
+        R = np.diag(R)
+    if L.shape != (n_y, n_y):
+        raise ValueError(f"scaling L must be {n_y}x{n_y} (plant outputs), got shape {L.shape}")
+    if R.shape != (n_u, n_u):
+        raise ValueError(f"scaling R must be {n_u}x{n_u} (plant inputs), got shape {R.shape}")
+    for M, nm in ((L, "L"), (R, "R")):
+        if np.linalg.cond(M) > 1e12:
+            raise ValueError(f"scaling {nm} must be invertible, got condition number {np.linalg.cond(M):.3g}")
+    return L, R
+
+
+def scale_plant(G: control.StateSpace, L, R) -> control.StateSpace:
+    """``Gs = L G R``."""
+    return control.ss(G.A, G.B @ R, L @ G.C, L @ G.D @ R)
+
+
+def scale_controller(K: control.StateSpace, L, R) -> control.StateSpace:
+    """``Ks = R^-1 K L^-1``."""
+    Ri = np.linalg.inv(R)
+    Li = np.linalg.inv(L)
+    return control.ss(K.A, K.B @ Li, Ri @ K.C, Ri @ K.D @ Li)
+
+
+def unscale_controller(Ks: control.StateSpace, L, R) -> control.StateSpace:
+    """``K = R Ks L`` (inverse of :func:`scale_controller`)."""
+    return control.ss(Ks.A, Ks.B @ L, R @ Ks.C, R @ Ks.D @ L)
+
+
+def _mats(sys):
+    return tuple(np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C, sys.D))
+
+
+def closed_loop(G: control.StateSpace, K: control.StateSpace):
+    """State-space matrices of the loop ``u = K (r - y)``, ``y = G u`` driven by the reference r.
+
+    Returns ``(A, B, Cy, Dy, Cu, Du)`` with state ``[x_G; x_K]``: ``y = Cy x + Dy r``, ``u = Cu x + Du r``.
+    Raises ``ValueError`` if the loop is not well posed (``I + D_K D_G`` singular).
+    """
+    Ag, Bg, Cg, Dg = _mats(G)
+    Ak, Bk, Ck, Dk = _mats(K)
+    ny, nu = Cg.shape[0], Bg.shape[1]
+    if Bk.shape[1] != ny or Ck.shape[0] != nu:
+        raise ValueError(f"controller must map the plant's {ny} outputs to its {nu} inputs, got a "
+                         f"{Ck.shape[0]}x{Bk.shape[1]} controller")
+    W = np.eye(nu) + Dk @ Dg
+    if np.linalg.cond(W) > 1e12:
+        raise ValueError("the feedback loop is not well posed: I + D_K D_G is singular")
+    F = np.linalg.inv(W)
+    ng, nk = Ag.shape[0], Ak.shape[0]
+    Cu = F @ np.hstack([-Dk @ Cg, Ck])
+    Du = F @ Dk
+    Cy = np.hstack([Cg, np.zeros((ny, nk))]) + Dg @ Cu
+    Dy = Dg @ Du
+    A = scipy.linalg.block_diag(Ag, Ak)
+    A = A + np.vstack([Bg, np.zeros((nk, nu))]) @ Cu - np.vstack([np.zeros((ng, ny)), Bk]) @ Cy
+    B = np.vstack([Bg @ Du, Bk @ (np.eye(ny) - Dy)])
+    return A, B, Cy, Dy, Cu, Du
+
+
+def zoh(A, B, h):
+    """Exact zero-order-hold discretisation ``(Phi, Gamma)`` (Van Loan block exponential)."""
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = A * h
+    M[:n, n:] = B * h
+    E = scipy.linalg.expm(M)
+    return E[:n, :n], E[:n, n:]
+
+
+def check_time_grid(time_grid) -> tuple[np.ndarray, float]:
+    """A uniform time grid starting at 0: returns ``(t, h)``."""
+    t = check_finite_array("time_grid", time_grid, ndim=1)
+    if t.size < 2:
+        raise ValueError(f"time_grid must have at least 2 points, got {t.size}")
+    if t[0] != 0:
+        raise ValueError(f"time_grid must start at 0 (step applied at t = 0), got t[0] = {t[0]!r}")
+    d = np.diff(t)
+    h = (t[-1] - t[0]) / (t.size - 1)
+    if np.any(d <= 0) or np.max(np.abs(d - h)) > 1e-9 * max(h, 1.0) * 1e3:
+        raise ValueError("time_grid must be uniformly spaced and increasing")
+    return t, float(h)
+
+
+def step_states(A, B, n_samples: int, h: float) -> np.ndarray:
+    """States ``x(t_n)``, ``t_n = n h``, for unit steps in each input from zero state: ``(n_samples, n, m)``.
+
+    Exact for a step (ZOH of a constant input is exact).
+    """
+    Phi, Gam = zoh(A, B, h)
+    n, m = B.shape
+    X = np.empty((n_samples, n, m))
+    x = np.zeros((n, m))
+    for k in range(n_samples):
+        X[k] = x
+        x = Phi @ x + Gam
+    return X
+
+
+def closed_loop_steps(G, K, t):
+    """Unit reference steps of the loop: ``(y, u, e)``, each ``(n_samples, n_channels, n_references)``."""
+    t, h = check_time_grid(t)
+    A, B, Cy, Dy, Cu, Du = closed_loop(G, K)
+    X = step_states(A, B, t.size, h)
+    y = np.einsum("ij,njk->nik", Cy, X) + Dy[None]
+    u = np.einsum("ij,njk->nik", Cu, X) + Du[None]
+    # at t = 0 exactly the state is 0: y(0) = Dy, u(0) = Du (the values just after the step, u(0+))
+    e = np.eye(Cy.shape[0])[None] - y
+    return y, u, e
+
+
+def foh_matrix(n: int, h: float):
+    """Tridiagonal M with ``e^T M e`` = the exact integral of the square of the piecewise-linear interpolant.
+
+    method.md §8: ``M_00 = M_NN = h/3``, ``M_nn = 2h/3``, ``M_{n,n+-1} = h/6``.  Returned as ``(diag, offdiag)``.
+    """
+    dg = np.full(n, 2 * h / 3)
+    dg[0] = dg[-1] = h / 3
+    return dg, np.full(n - 1, h / 6)
+
+
+def foh_ise(e, h: float) -> float:
+    """``int e(t)^2 dt`` of the piecewise-linear interpolant of samples *e* (1-D) at spacing *h*."""
+    e = np.asarray(e, dtype=float)
+    dg, od = foh_matrix(e.size, h)
+    return float(np.sum(dg * e * e) + 2 * np.sum(od * e[:-1] * e[1:]))
+
+
+def coupling_matrix(n: int, coupling_weight: float) -> np.ndarray:
+    """``c_ik``: 1 on the diagonal (set-point tracking), *coupling_weight* off it (paper section 4.4)."""
+    c = np.full((n, n), float(coupling_weight))
+    np.fill_diagonal(c, 1.0)
+    return c
+
+
+def loop_freq(Gf, Kf):
+    """``(S, T, KS)`` from frequency responses ``Gf`` (n_w, ny, nu) and ``Kf`` (n_w, nu, ny)."""
+    ny = Gf.shape[1]
+    L = Gf @ Kf
+    S = np.linalg.inv(np.eye(ny)[None] + L)
+    T = L @ S
+    return S, T, Kf @ S
+
+
+def sigma_max(M) -> np.ndarray:
+    """Largest singular value of each matrix in the stack *M* (n_w, p, q)."""
+    return np.linalg.svd(M, compute_uv=False)[:, 0]
+
+
+class Weight:
+    """A SISO magnitude bound ``|l(j w)|`` from a python-control model or frequency samples (picklable).
+
+    Frequency samples are interpolated linearly in log-log coordinates and held constant beyond their range
+    (the range is reported, so a check outside it can be flagged).
+    """
+
+    def __init__(self, weight):
+        self.model = None
+        self.omega = None
+        self.mag = None
+        if isinstance(weight, (control.StateSpace, control.TransferFunction)):
+            if weight.ninputs != 1 or weight.noutputs != 1:
+                raise ValueError(f"weight must be SISO (a scalar bound l_Delta), got "
+                                 f"{weight.noutputs}x{weight.ninputs}")
+            if is_discrete(weight):
+                raise ValueError(f"weight must be a continuous-time model, got dt = {weight.dt!r}")
+            self.model = weight
+        elif isinstance(weight, control.FrequencyResponseData):
+            if weight.ninputs != 1 or weight.noutputs != 1:
+                raise ValueError("weight must be SISO (a scalar bound l_Delta)")
+            self._set_samples(np.asarray(weight.omega, dtype=float),
+                              np.abs(np.asarray(weight.fresp, dtype=complex)).reshape(-1))
+        elif isinstance(weight, dict) and "omega" in weight and ("magnitude" in weight or "mag" in weight):
+            self._set_samples(weight["omega"], weight.get("magnitude", weight.get("mag")))
+        elif isinstance(weight, (tuple, list)) and len(weight) == 2:
+            self._set_samples(*weight)
+        else:
+            raise TypeError("weight must be None, a SISO python-control model of l_Delta, a "
+                            "FrequencyResponseData, or frequency samples (omega, magnitude); got "
+                            f"{describe(weight)}")
+
+    def _set_samples(self, omega, mag):
+        w = check_finite_array("weight omega", omega, ndim=1)
+        m = check_finite_array("weight magnitude", mag, ndim=1)
+        if w.size != m.size or w.size < 2:
+            raise ValueError(f"weight samples need matching omega and magnitude arrays with >= 2 points, got "
+                             f"{w.size} and {m.size}")
+        if np.any(w <= 0) or np.any(np.diff(w) <= 0):
+            raise ValueError("weight omega must be > 0 and strictly increasing")
+        if np.any(m < 0):
+            raise ValueError("weight magnitude must be >= 0")
+        self.omega, self.mag = w, m
+
+    def __call__(self, omega) -> np.ndarray:
+        omega = np.asarray(omega, dtype=float)
+        if self.model is not None:
+            return np.abs(freqresp(self.model, omega)[:, 0, 0])
+        lw = np.log(self.omega)
+        lm = np.log(np.maximum(self.mag, 1e-300))
+        return np.exp(np.interp(np.log(omega), lw, lm))
+
+    def describe(self) -> str:
+        if self.model is not None:
+            return f"rational weight of order {to_statespace(self.model).nstates}"
+        return f"sampled weight, {self.omega.size} points on [{self.omega[0]:.3g}, {self.omega[-1]:.3g}] rad/s"
+
+
+def as_weight(weight):
+    """None or a :class:`Weight`."""
+    if weight is None or isinstance(weight, Weight):
+        return weight
+    return Weight(weight)
+
+
+def check_omega(name: str, omega, default) -> np.ndarray:
+    """A positive increasing frequency grid (default ``np.logspace`` of *default* = (lo, hi, n))."""
+    if omega is None:
+        lo, hi, n = default
+        return np.logspace(np.log10(lo), np.log10(hi), n)
+    w = check_finite_array(name, omega, ndim=1)
+    if w.size < 1 or np.any(w <= 0) or np.any(np.diff(w) <= 0):
+        raise ValueError(f"{name} must be a non-empty increasing array of frequencies > 0 rad/s")
+    return w
+
+
+def spectral_abscissa(A) -> float:
+    return float(np.max(np.linalg.eigvals(A).real)) if A.size else -np.inf
