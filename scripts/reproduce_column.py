@@ -1,0 +1,666 @@
+#!/usr/bin/env python
+"""Reproduce the paper's column study end to end: plant-test log -> validated PI controller (issue 9).
+
+Stages (one progress line each, with its time):
+
+1. load the identification and validation logs (``sysid.read_csv``);
+2. preprocessing: delay compensation (``estimate_delays``, ``shift``), mean removal, scaling with eq. (18),
+   the highpass prefilter GF (section 4.3);
+3. GOBF estimation with FOE order selection (``select_order``, ``estimate_obf``);
+4. reduction with the weight GW to eq. (19)'s form (``reduce_model``), compared with eq. (19);
+5. invalidation on the data (Poolla et al. 1994, ``invalidate``, ``frequency_bounds``) plus the 170 s delay bound;
+6. ``l_Delta`` and its fitted rational weight (``combine_uncertainty``, ``fit_weight``);
+7. Q-parametrisation design with Table 1's parameters (``design.qparam_design``);
+8. PI reduction (``design.reduce_pi``);
+9. checks of K0, the PI and the paper's PI (eq. 22) on the identified model, all evaluated the same way
+   (``design.check``, scaled loop, convention B of method.md §0);
+10. closed-loop simulation on the surrogate plant (setpoint change and heat-flow step, section 4.5 / Fig. 9);
+11. figures, ``report.md`` and ``report.json``.
+
+Everything is written to ``DIR`` (default ``out/column/``) whole or not at all: the run builds a temporary
+directory beside it and renames it at the end; a failed run leaves any previous ``DIR`` untouched and prints one
+line naming the stage that failed (exit code 1; 2 for bad command-line values).
+
+Usage::
+
+    python scripts/reproduce_column.py [--out DIR] [--quick] [--data CSV] [--validation CSV]
+"""
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import os
+import shutil
+import sys
+import tempfile
+import time
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_DATA = ROOT / "datasets" / "column_identification.csv"
+DEFAULT_VALIDATION = ROOT / "datasets" / "column_validation.csv"
+INPUTS = ["reflux_ratio", "acetic_acid_feed"]
+OUTPUTS = ["x_MeAc", "x_H2O"]
+#: frequencies [rad/s] at which |l_Delta| is reported (issue 9)
+WEIGHT_AT = (1e-4, 1e-3, 1e-2)
+#: the band of the relH2 comparison with eq. (19) [rad/s], 50 log-spaced points
+RELH2_BAND = (1e-4, 1e-2, 50)
+
+
+class StageError(Exception):
+    """A stage failed; carries the stage name and the original exception."""
+
+    def __init__(self, stage, exc):
+        super().__init__(f"{type(exc).__name__}: {exc}")
+        self.stage, self.exc = stage, exc
+
+
+def _generator():
+    """The surrogate column of ``scripts/make_column_dataset.py`` (loaded as a module)."""
+    name = "make_column_dataset"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / "make_column_dataset.py")
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        spec.loader.exec_module(mod)
+    return sys.modules[name]
+
+
+def _need(module, name, where):
+    """``module.name`` or a clear error saying which part of the toolbox is missing."""
+    obj = getattr(module, name, None)
+    if obj is None:
+        raise RuntimeError(f"{module.__name__}.{name} is not available (expected in {where}); this stage cannot run")
+    return obj
+
+
+# ------------------------------------------------------------------------------------------------ helpers
+def _scaled(G, L, R):
+    """``Gs = L G R`` for a python-control model (eq. 18)."""
+    import control
+
+    return control.ss(np.asarray(L)) * control.ss(G) * control.ss(np.asarray(R))
+
+
+def _freq(G, omega):
+    from sysid._lti import freqresp
+
+    return freqresp(G, omega)
+
+
+def _rel_h2(G_hat, G_ref, omega):
+    """``sqrt(sum_w ||G_hat - G_ref||_F^2 / sum_w ||G_ref||_F^2)`` on *omega* (the estimation issue's metric)."""
+    A, B = _freq(G_hat, omega), _freq(G_ref, omega)
+    return float(np.sqrt(np.sum(np.abs(A - B) ** 2) / np.sum(np.abs(B) ** 2)))
+
+
+def _rel_error_output_mult(G_true, G_model, omega):
+    """``sigma_max((G_true - G_model) G_model^-1)(j w)``: the output-multiplicative error of *G_model*."""
+    A, B = _freq(G_true, omega), _freq(G_model, omega)
+    out = np.empty(len(omega))
+    for k in range(len(omega)):
+        E = (A[k] - B[k]) @ np.linalg.pinv(B[k])
+        out[k] = np.linalg.svd(E, compute_uv=False)[0]
+    return out
+
+
+def _mag(weight, omega):
+    return np.abs(_freq(weight, omega)[:, 0, 0])
+
+
+def _band(mask, omega):
+    """The widest contiguous frequency band where *mask* holds, as (lo, hi) or None."""
+    best, cur = None, None
+    for k, ok in enumerate(mask):
+        if ok:
+            cur = (cur[0], k) if cur else (k, k)
+            if best is None or cur[1] - cur[0] > best[1] - best[0]:
+                best = cur
+        else:
+            cur = None
+    return None if best is None else (float(omega[best[0]]), float(omega[best[1]]))
+
+
+def _pi_gains(K):
+    """(kp, ki) matrices of a PI ``kp + ki/s`` per element (python-control TransferFunction)."""
+    gen = _generator()
+    return gen._discrete_pi(K)
+
+
+def _unscale_controller(Ks, L, R):
+    """``K = R Ks L`` (inverse of ``Ks = R^-1 K L^-1``, eq. 18)."""
+    import control
+
+    if isinstance(Ks, control.TransferFunction):
+        num = [[None, None], [None, None]]
+        den = [[None, None], [None, None]]
+        for i in range(2):
+            for j in range(2):
+                num[i][j] = np.atleast_1d(np.squeeze(Ks.num[i][j])) * R[i, i] * L[j, j]
+                den[i][j] = np.atleast_1d(np.squeeze(Ks.den[i][j]))
+        return control.tf(num, den, inputs=Ks.input_labels, outputs=Ks.output_labels)
+    return control.ss(np.asarray(R)) * control.ss(Ks) * control.ss(np.asarray(L))
+
+
+# ------------------------------------------------------------------------------------------------ stages
+def stage_load(ctx):
+    import sysid
+
+    def read(path, what):
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"{what} log {str(path)!r} not found")
+        return sysid.read_csv(path, inputs=INPUTS, outputs=OUTPUTS, time="time")
+
+    ctx["data"] = read(ctx["args"].data, "identification")
+    ctx["val"] = read(ctx["args"].validation, "validation")
+    d = ctx["data"]
+    for dd, what in ((d, "identification"), (ctx["val"], "validation")):
+        if dd.input_units != ["-", "mol/s"] or dd.output_units != ["mol/mol", "mol/mol"]:
+            raise ValueError(f"{what} log: expected units [-], [mol/s] for the inputs and [mol/mol] for the outputs "
+                             f"(eq. 19 is in these physical units), got {dd.input_units} / {dd.output_units}")
+    if ctx["val"].dt != d.dt:
+        raise ValueError(f"validation log has dt = {ctx['val'].dt:g} s, identification log {d.dt:g} s")
+    return (f"{d.n_samples} + {ctx['val'].n_samples} samples at dt = {d.dt:g} s "
+            f"({d.n_samples * d.dt / 3600:.1f} h + {ctx['val'].n_samples * d.dt / 3600:.1f} h)")
+
+
+def stage_preprocess(ctx):
+    import sysid
+
+    data, val = ctx["data"], ctx["val"]
+    est = sysid.estimate_delays(sysid.remove_means(data))
+    d = np.asarray(est.delays, dtype=int)
+    # one transport delay for the whole column (the surrogate's and the paper's case): the shortest channel delay,
+    # so that no channel is advanced beyond its dead time; the rest is left to the 170 s delay weight
+    common = int(d.min())
+    ctx["delays_estimated"] = d.tolist()
+    ctx["delay_samples"] = common
+    L, R = sysid.paper.scaling()
+    ctx["L"], ctx["R"] = L, R
+    q = ctx["quick"]
+
+    def chain(x):
+        x = sysid.shift(x, common) if common else x
+        x = sysid.remove_means(x)
+        x = sysid.scale(x, output_scale=L, input_scale=R)
+        return sysid.highpass(x)
+
+    ctx["data_f"] = chain(data)
+    ctx["val_f"] = chain(val)
+    ctx["data_shifted"] = sysid.shift(data, common) if common else data
+    return (f"delays per channel {d.tolist()} samples -> common delay {common} samples ({common * data.dt:g} s); "
+            f"means removed, eq. (18) scaling, GF highpass{' (quick)' if q else ''}")
+
+
+def stage_estimate(ctx):
+    import sysid
+
+    select_order = _need(sysid, "select_order", "sysid/_order.py")
+    orders = range(1, 4) if ctx["quick"] else range(1, 7)
+    res = select_order(ctx["data_f"], orders=orders, criterion="foe", validation=ctx["val_f"])
+    ctx["order_result"] = res
+    ctx["gobf"] = res.model
+    best = res.best_order
+    ctx["model_order"] = int(best if np.isscalar(best) else best["overall"] if isinstance(best, dict) else best)
+    fit = ""
+    compare = getattr(sysid, "compare", None)
+    if compare is not None:
+        cmp = compare(res.model.model if hasattr(res.model, "model") else res.model, ctx["val_f"])
+        ctx["val_fit"] = [float(v) for v in np.atleast_1d(cmp.fit_percent)]
+        fit = f", validation fit {', '.join(f'{v:.1f}' for v in ctx['val_fit'])} %"
+    return f"FOE order {ctx['model_order']} (scanned {list(orders)}){fit}"
+
+
+def stage_reduce(ctx):
+    import sysid
+
+    reduce_model = _need(sysid, "reduce_model", "sysid/_freqfit.py")
+    gobf = ctx["gobf"]
+    G_hi = gobf.model if hasattr(gobf, "model") else gobf
+    dt = float(G_hi.dt)
+    omega = np.logspace(-5, np.log10(0.9 * np.pi / dt), 200)
+    red = reduce_model(G_hi, 3, weight="paper", omega=omega)
+    ctx["reduction"] = red
+    Gs = red.model                                  # scaled units (the data were scaled)
+    L, R = ctx["L"], ctx["R"]
+    import control
+
+    G = control.ss(np.linalg.inv(L)) * control.ss(Gs) * control.ss(np.linalg.inv(R))
+    ctx["Gs"], ctx["G"] = Gs, G
+    w = np.logspace(np.log10(RELH2_BAND[0]), np.log10(RELH2_BAND[1]), RELH2_BAND[2])
+    G19 = sysid.paper.plant()
+    ctx["relH2_scaled"] = _rel_h2(Gs, _scaled(G19, L, R), w)
+    ctx["relH2_physical"] = _rel_h2(G, G19, w)
+    ctx["relH2_gobf_scaled"] = _rel_h2(G_hi, _scaled(G19, L, R), w)
+    return (f"3rd-order elements with GW: relH2 vs eq. (19) over 1e-4..1e-2 rad/s = {ctx['relH2_scaled']:.3f} "
+            f"(scaled), {ctx['relH2_physical']:.3f} (physical); GOBF model {ctx['relH2_gobf_scaled']:.3f}")
+
+
+def stage_invalidate(ctx):
+    import sysid
+
+    invalidate = _need(sysid, "invalidate", "sysid/_invalidation.py")
+    G_hi = ctx["gobf"].model if hasattr(ctx["gobf"], "model") else ctx["gobf"]
+    data = ctx["data_f"]
+    inv = invalidate(ctx["Gs"], data, structure="output-multiplicative")
+    ctx["invalidation"] = inv
+    ctx["gamma_min"] = float(inv.gamma_min)
+    fb = getattr(sysid, "frequency_bounds", None)
+    ctx["freq_bounds"] = fb(ctx["Gs"], data) if fb is not None else None
+    return f"gamma_min = {ctx['gamma_min']:.3g} (output-multiplicative, {data.n_samples} samples)"
+
+
+def stage_weight(ctx):
+    import sysid
+
+    combine = _need(sysid, "combine_uncertainty", "sysid/_weights.py")
+    fit_weight = _need(sysid, "fit_weight", "sysid/_weights.py")
+    omega = np.logspace(-6, 0, 300)
+    l_theta = sysid.delay_bound(omega, sysid.paper.DELAY_MAX)
+    fb = ctx["freq_bounds"]
+    l_m = np.asarray(fb.bound(omega) if hasattr(fb, "bound") else np.full_like(omega, ctx["gamma_min"]))
+    l_delta = combine((omega, l_m), (omega, l_theta), rule="sum")
+    mag = l_delta[1] if isinstance(l_delta, tuple) else np.asarray(l_delta)
+    wf = fit_weight(omega, mag, order=3)
+    W = wf.weight if hasattr(wf, "weight") else wf
+    ctx["omega_w"], ctx["l_m"], ctx["l_theta"], ctx["l_delta"] = omega, l_m, l_theta, mag
+    ctx["weight"] = W
+    ctx["weight_fit"] = wf
+    at = {f"{w:g}": float(_mag(W, np.array([w]))[0]) for w in WEIGHT_AT}
+    ctx["weight_at"] = at
+    return "|l_Delta| = " + ", ".join(f"{v:.3g} at {k} rad/s" for k, v in at.items())
+
+
+def stage_qparam(ctx):
+    import design
+
+    qparam = _need(design, "qparam_design", "design/")
+    kw = {}
+    if ctx["quick"]:
+        kw = dict(time_grid=np.linspace(0, 30000.0, 1001))
+    res = qparam(ctx["Gs"], weight=ctx["weight"], **kw)
+    ctx["k0"] = res
+    return f"K0 order {res.order}, ISE {res.ise:.4g}, peak |u_s| {res.u_peak:.3g}, rs_index {res.rs_index:.3g}"
+
+
+def stage_pi(ctx):
+    import design
+
+    reduce_pi = _need(design, "reduce_pi", "design/")
+    res = reduce_pi(ctx["Gs"], ctx["k0"].controller, weight=ctx["weight"])
+    ctx["pi_result"] = res
+    Ks = res.controller
+    ctx["Ks_pi"] = Ks
+    ctx["K_pi"] = _unscale_controller(Ks, ctx["L"], ctx["R"])
+    kp, ki = _pi_gains(ctx["K_pi"])
+    ctx["kp"], ctx["ki"] = kp, ki
+    return f"PI (unscaled) kp = {np.round(kp, 4).tolist()}, ki = {np.array2string(ki, precision=3)}; " \
+           f"Enns index {float(res.enns_index):.3g}"
+
+
+def stage_check(ctx):
+    import design
+    import sysid
+
+    L, R = ctx["L"], ctx["R"]
+    W = ctx["weight"]
+    t = np.linspace(0, 30000.0, 3001 if ctx["quick"] else 30001)
+    kw = dict(scaling=(L, R), time_grid=t)
+    Kk0 = _unscale_controller(ctx["k0"].controller, L, R)
+    ctx["check_k0"] = design.check(ctx["G"], Kk0, W, name="K0", **kw)
+    ctx["check_pi"] = design.check(ctx["G"], ctx["K_pi"], W, name="PI", **kw)
+    ctx["check_paper"] = design.check(ctx["G"], sysid.paper.pi_controller(), W, name="paper PI (eq. 22)", **kw)
+    ctx["check_paper_eq19"] = design.check(sysid.paper.plant(), sysid.paper.pi_controller(), W,
+                                           name="paper PI on eq. (19)", **kw)
+    c = ctx["check_pi"]
+    return (f"PI on identified model: stable {c.stable}, ISE {c.ise:.4g} ({c.ise / ctx['check_k0'].ise:.2f} x K0), "
+            f"peak |u_s| {c.u_peak:.3g}, rs_index {c.rs_index:.3g}")
+
+
+def stage_closed_loop(ctx):
+    gen = _generator()
+    ctx["cl_pi"] = gen.simulate_closed_loop(ctx["K_pi"])
+    import sysid
+
+    ctx["cl_paper"] = gen.simulate_closed_loop(sysid.paper.pi_controller())
+    c = ctx["cl_pi"]
+    return (f"PI on the surrogate: stable {c.stable}, peak |u_s| {c.u_s_peak_setpoint:.3g} (setpoint phase), "
+            f"{c.u_s_peak:.3g} (whole run); paper PI: stable {ctx['cl_paper'].stable}")
+
+
+# ------------------------------------------------------------------------------------------------ outputs
+def _fig_identification(ctx, path):
+    import control
+    import matplotlib.pyplot as plt
+
+    from sysid._lti import simulate
+
+    data = ctx["data_shifted"]
+    d = ctx["data"]
+    Gd = control.sample_system(control.ss(ctx["G"]), data.dt, method="zoh")
+    u0 = data.u.mean(axis=0)
+    ysim = simulate(Gd, data.u - u0) + data.y.mean(axis=0)
+    t_h = data.time / 3600
+    fig, axs = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
+    for i in range(2):
+        ax = axs[0, i]
+        ax.plot(t_h, data.y[:, i], lw=0.8, label="data")
+        ax.plot(t_h, ysim[:, i], lw=1.0, label="sim (reduced model)")
+        ax.set_ylabel(f"{OUTPUTS[i]} [{d.output_units[i]}]")
+        ax.legend(fontsize=8)
+        axs[1, i].plot(d.time / 3600, d.u[:, i], lw=0.8, drawstyle="steps-post")
+        axs[1, i].set_ylabel(f"{INPUTS[i]} [{d.input_units[i]}]")
+        axs[1, i].set_xlabel("time [h]")
+    fig.suptitle("Identification data and simulated reduced model (cf. paper Fig. 4)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _fig_uncertainty(ctx, path):
+    import matplotlib.pyplot as plt
+
+    w = ctx["omega_w"]
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    ax.loglog(w, ctx["l_m"], label="invalidation bound l_m")
+    ax.loglog(w, ctx["l_theta"], label="delay bound 2 sin(w 170/2)")
+    ax.loglog(w, ctx["l_delta"], "k", lw=2, label="l_Delta = l_m + l_theta")
+    ax.loglog(w, _mag(ctx["weight"], w), "r--", label="fitted weight")
+    import sysid
+
+    e = _rel_error_output_mult(_scaled(sysid.paper.plant(), ctx["L"], ctx["R"]), ctx["Gs"], w)
+    ax.loglog(w, e, ":", label="sigma((G19 - G) G^-1): eq. (19) vs identified")
+    ax.set_xlabel("frequency [rad/s]")
+    ax.set_ylabel("magnitude")
+    ax.set_ylim(1e-3, 10)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title("Output-multiplicative uncertainty (cf. paper Fig. 5)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _fig_order(ctx, path):
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ctx["order_result"].plot(ax=ax)
+    ax.set_title("Order scan (FOE and classical criteria)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _fig_steps(ctx, path):
+    import matplotlib.pyplot as plt
+
+    from design._check import plot_steps
+
+    curves = [(c.t, c.y, c.u, c.name) for c in (ctx["check_k0"], ctx["check_pi"], ctx["check_paper"])]
+    axs = plot_steps(curves)
+    fig = np.asarray(axs).flat[0].figure
+    fig.suptitle("Closed-loop unit set-point steps on the identified model, scaled (cf. paper Fig. 7)")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _fig_bode(ctx, path):
+    import matplotlib.pyplot as plt
+
+    w = np.logspace(-6, -1, 300)
+    K0 = _freq(ctx["k0"].controller, w)
+    Kp = _freq(ctx["Ks_pi"], w)
+    fig, axs = plt.subplots(2, 2, figsize=(9, 6), sharex=True)
+    for i in range(2):
+        for j in range(2):
+            ax = axs[i, j]
+            ax.loglog(w, np.abs(K0[:, i, j]), label="K0")
+            ax.loglog(w, np.abs(Kp[:, i, j]), "--", label="PI")
+            ax.set_title(f"K{i + 1}{j + 1} (scaled)", fontsize=9)
+            ax.grid(True, which="both", alpha=0.3)
+    axs[0, 0].legend()
+    for ax in axs[1]:
+        ax.set_xlabel("frequency [rad/s]")
+    fig.suptitle("PI versus K0, magnitude")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _fig_closed_loop(ctx, path):
+    import matplotlib.pyplot as plt
+
+    gen = _generator()
+    fig, axs = plt.subplots(5, 1, figsize=(8, 10), sharex=True)
+    for res, lab in ((ctx["cl_pi"], "PI (this run)"), (ctx["cl_paper"], "paper PI (eq. 22)")):
+        th = res.t / 3600
+        for i in range(2):
+            axs[i].plot(th, res.y[:, i], lw=0.8, label=lab)
+        for j in range(2):
+            axs[2 + j].plot(th, res.u[:, j], lw=0.8, label=lab, drawstyle="steps-post")
+    res = ctx["cl_pi"]
+    th = res.t / 3600
+    for i in range(2):
+        axs[i].plot(th, res.r[:, i], "k--", lw=0.8, label="setpoint")
+        axs[i].set_ylabel(f"{OUTPUTS[i]} [mol/mol]")
+    for j in range(2):
+        lo, hi = gen.U0[j] - 2 * gen.AMPLITUDE[j], gen.U0[j] + 2 * gen.AMPLITUDE[j]
+        axs[2 + j].axhline(lo, color="r", lw=0.5)
+        axs[2 + j].axhline(hi, color="r", lw=0.5)
+        axs[2 + j].set_ylabel(INPUTS[j])
+    axs[4].plot(th, res.q, lw=0.8)
+    axs[4].set_ylabel("heat flow [kW]")
+    axs[4].set_xlabel("time [h]")
+    axs[0].legend(fontsize=8)
+    fig.suptitle("Surrogate column: setpoint change and heat-flow disturbance (cf. paper Fig. 9); red: |u_s| = 2")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+FIGURES = [("fig4_identification.png", _fig_identification), ("order_scan.png", _fig_order),
+           ("fig5_uncertainty.png", _fig_uncertainty), ("fig7_steps.png", _fig_steps),
+           ("pi_vs_k0_bode.png", _fig_bode), ("fig9_closed_loop.png", _fig_closed_loop)]
+
+
+def _report_dict(ctx):
+    import sysid
+
+    w = ctx["omega_w"]
+    e = _rel_error_output_mult(_scaled(sysid.paper.plant(), ctx["L"], ctx["R"]), ctx["Gs"], w)
+    within = e <= _mag(ctx["weight"], w)
+    band = _band(within, w)
+    ck0, cpi, cpp = ctx["check_k0"], ctx["check_pi"], ctx["check_paper"]
+    kp_paper, ki_paper = _pi_gains(sysid.paper.pi_controller())
+    rep = {
+        "data": {"identification": str(ctx["args"].data), "validation": str(ctx["args"].validation),
+                 "n_samples": ctx["data"].n_samples, "dt": ctx["data"].dt,
+                 "delays_estimated_samples": ctx["delays_estimated"], "delay_compensated_s":
+                     ctx["delay_samples"] * ctx["data"].dt},
+        "model": {"order": ctx["model_order"], "relH2_vs_eq19": ctx["relH2_scaled"],
+                  "relH2_vs_eq19_physical": ctx["relH2_physical"], "relH2_gobf_vs_eq19": ctx["relH2_gobf_scaled"],
+                  "relH2_band_rad_s": [RELH2_BAND[0], RELH2_BAND[1]], "relH2_units": "scaled (eq. 18)",
+                  "validation_fit_percent": ctx.get("val_fit"),
+                  "eq19_within_l_delta_band_rad_s": band,
+                  "eq19_within_l_delta_on_1e-4_1e-2": bool(np.all(within[(w >= 1e-4) & (w <= 1e-2)]))},
+        "uncertainty": {"gamma_min": ctx["gamma_min"], "weight_at": ctx["weight_at"],
+                        "delay_max_s": sysid.paper.DELAY_MAX, "rule": "sum"},
+        "k0": {"order": int(ctx["k0"].order), "ise": float(ck0.ise), "u_peak": float(ck0.u_peak),
+               "rs_index": float(ck0.rs_index), "stable": bool(ck0.stable),
+               "design_ise": float(ctx["k0"].ise)},
+        "pi": {"kp": ctx["kp"].tolist(), "ki": ctx["ki"].tolist(), "a": (ctx["ki"] / ctx["kp"]).tolist(),
+               "ise": float(cpi.ise), "u_peak": float(cpi.u_peak), "rs_index": float(cpi.rs_index),
+               "enns_index": float(ctx["pi_result"].enns_index), "stable": bool(cpi.stable),
+               "ise_ratio_to_k0": float(cpi.ise / ck0.ise),
+               "stable_on_surrogate": bool(ctx["cl_pi"].stable), "surrogate": ctx["cl_pi"].to_dict()},
+        "paper_pi": {"kp": kp_paper.tolist(), "ki": ki_paper.tolist(), "ise": float(cpp.ise),
+                     "u_peak": float(cpp.u_peak), "rs_index": float(cpp.rs_index), "stable": bool(cpp.stable),
+                     "on_eq19": ctx["check_paper_eq19"].as_dict(),
+                     "stable_on_surrogate": bool(ctx["cl_paper"].stable), "surrogate": ctx["cl_paper"].to_dict()},
+        "units": "ISE, u_peak and rs_index on the scaled loop Gs = L G R, Ks = R^-1 K L^-1 (method.md sec. 0, B); "
+                 "kp, ki unscaled (eq. 22 layout kp (s + a)/s, ki = kp a)",
+        "quick": bool(ctx["quick"]),
+        "timings": ctx["timings"],
+    }
+    return rep
+
+
+def _report_md(rep):
+    m, u, k0, pi, pp = rep["model"], rep["uncertainty"], rep["k0"], rep["pi"], rep["paper_pi"]
+    band = m["eq19_within_l_delta_band_rad_s"]
+    lines = [
+        "# Column reproduction report",
+        "",
+        f"Data: `{rep['data']['identification']}` ({rep['data']['n_samples']} samples, dt = {rep['data']['dt']:g} s); "
+        f"validation `{rep['data']['validation']}`. Estimated delays {rep['data']['delays_estimated_samples']} "
+        f"samples, compensated {rep['data']['delay_compensated_s']:g} s.{' QUICK RUN.' if rep['quick'] else ''}",
+        "",
+        "## Model",
+        "",
+        "![identification](fig4_identification.png)",
+        "",
+        "| quantity | value |", "|---|---|",
+        f"| GOBF order (FOE) | {m['order']} |",
+        f"| relH2 vs eq. (19), 1e-4..1e-2 rad/s, scaled | {m['relH2_vs_eq19']:.4f} |",
+        f"| same, physical units | {m['relH2_vs_eq19_physical']:.4f} |",
+        f"| relH2 of the GOBF model vs eq. (19) | {m['relH2_gobf_vs_eq19']:.4f} |",
+        f"| eq. (19) inside the model's l_Delta | "
+        f"{'%.2g..%.2g rad/s' % tuple(band) if band else 'nowhere'} |",
+        "",
+        "![order scan](order_scan.png)",
+        "",
+        "## Uncertainty",
+        "",
+        "![uncertainty](fig5_uncertainty.png)",
+        "",
+        "| quantity | value |", "|---|---|",
+        f"| gamma_min (invalidation) | {u['gamma_min']:.4g} |",
+    ] + [f"| abs(l_Delta) at {k} rad/s | {v:.4g} |" for k, v in u["weight_at"].items()] + [
+        "",
+        "## Controllers (scaled loop on the identified model)",
+        "",
+        "![steps](fig7_steps.png)",
+        "",
+        "| | K0 | PI (this run) | paper PI (eq. 22) |",
+        "|---|---|---|---|",
+        f"| order | {k0['order']} | 2 | 2 |",
+        f"| stable | {k0['stable']} | {pi['stable']} | {pp['stable']} |",
+        f"| ISE | {k0['ise']:.4g} | {pi['ise']:.4g} | {pp['ise']:.4g} |",
+        f"| peak abs(u_s) | {k0['u_peak']:.3g} | {pi['u_peak']:.3g} | {pp['u_peak']:.3g} |",
+        f"| rs_index | {k0['rs_index']:.3g} | {pi['rs_index']:.3g} | {pp['rs_index']:.3g} |",
+        f"| Enns index | | {pi['enns_index']:.3g} | |",
+        f"| stable on the surrogate | | {pi['stable_on_surrogate']} | {pp['stable_on_surrogate']} |",
+        f"| peak abs(u_s), surrogate setpoint phase | | {pi['surrogate']['u_s_peak_setpoint']:.3g} | "
+        f"{pp['surrogate']['u_s_peak_setpoint']:.3g} |",
+        "",
+        "PI gains, unscaled (`K_ij = kp_ij + ki_ij / s`):",
+        "",
+        "| | kp (this run) | ki (this run) | kp (eq. 22) | ki (eq. 22) |",
+        "|---|---|---|---|---|",
+    ] + [f"| K{i + 1}{j + 1} | {pi['kp'][i][j]:.4g} | {pi['ki'][i][j]:.4g} | {pp['kp'][i][j]:.4g} | "
+         f"{pp['ki'][i][j]:.4g} |" for i in range(2) for j in range(2)] + [
+        "",
+        "![PI vs K0](pi_vs_k0_bode.png)",
+        "",
+        "## Closed loop on the surrogate column (setpoint change, heat-flow step)",
+        "",
+        "![closed loop](fig9_closed_loop.png)",
+        "",
+        f"Units: {rep['units']}.",
+        "",
+        "## Timings",
+        "",
+        "| stage | s |", "|---|---|",
+    ] + [f"| {k} | {v:.2f} |" for k, v in rep["timings"].items()]
+    return "\n".join(lines) + "\n"
+
+
+def stage_report(ctx):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: F401
+
+    tmp = ctx["tmp"]
+    for fname, fn in FIGURES:
+        fn(ctx, tmp / fname)
+    rep = _report_dict(ctx)
+    ctx["report"] = rep
+    from sysid import jsonable
+
+    (tmp / "report.json").write_text(json.dumps(jsonable(rep), indent=1) + "\n", encoding="utf-8")
+    (tmp / "report.md").write_text(_report_md(rep), encoding="utf-8")
+    return f"{len(FIGURES)} figures, report.md, report.json"
+
+
+STAGES = [("load", stage_load), ("preprocess", stage_preprocess), ("estimate", stage_estimate),
+          ("reduce", stage_reduce), ("invalidate", stage_invalidate), ("weight", stage_weight),
+          ("qparam", stage_qparam), ("pi", stage_pi), ("check", stage_check), ("closed_loop", stage_closed_loop),
+          ("report", stage_report)]
+
+
+def run(args, *, out=print):
+    """Run all stages into a temporary directory and rename it onto ``args.out``; returns the report dict."""
+    dest = Path(args.out)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.partial.", dir=dest.parent))
+    ctx = {"args": args, "quick": bool(args.quick), "tmp": tmp, "timings": {}}
+    t_all = time.perf_counter()
+    try:
+        for k, (name, fn) in enumerate(STAGES, 1):
+            t0 = time.perf_counter()
+            try:
+                msg = fn(ctx)
+            except Exception as exc:  # noqa: BLE001 - reported with the stage's name
+                raise StageError(name, exc) from exc
+            ctx["timings"][name] = time.perf_counter() - t0
+            out(f"[{k:2d}/{len(STAGES)}] {name:<11s} {ctx['timings'][name]:6.1f} s  {msg}")
+            sys.stdout.flush()
+        ctx["timings"]["total"] = time.perf_counter() - t_all
+        # the report carries the total: rewrite it now that it is known
+        rep = ctx["report"]
+        rep["timings"] = ctx["timings"]
+        from sysid import jsonable
+
+        (tmp / "report.json").write_text(json.dumps(jsonable(rep), indent=1) + "\n", encoding="utf-8")
+        (tmp / "report.md").write_text(_report_md(rep), encoding="utf-8")
+        old = None
+        if dest.exists():
+            old = dest.parent / f".{dest.name}.old.{os.getpid()}"
+            os.replace(dest, old)
+        os.replace(tmp, dest)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+    out(f"done in {ctx['timings']['total']:.1f} s: {dest}/report.md, report.json and {len(FIGURES)} figures")
+    return ctx["report"]
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description="Reproduce the paper's column study end to end (issue 9).")
+    p.add_argument("--out", default=str(ROOT / "out" / "column"), help="output directory (default out/column/)")
+    p.add_argument("--quick", action="store_true", help="reduced grids and order scan (for the test suite)")
+    p.add_argument("--data", default=str(DEFAULT_DATA), help="identification log (CSV)")
+    p.add_argument("--validation", default=str(DEFAULT_VALIDATION), help="validation log (CSV)")
+    p.add_argument("--debug", action="store_true", help="show the traceback of a failure")
+    args = p.parse_args(argv)
+    try:
+        run(args)
+    except StageError as err:
+        if args.debug:
+            traceback.print_exception(err.exc)
+        print(f"reproduce_column: stage '{err.stage}' failed: {err}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
