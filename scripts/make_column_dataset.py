@@ -153,30 +153,16 @@ def wiener(y_lin):
     return y_lin * (1.0 + WIENER_BETA * y_lin / OUTPUT_SCALE)
 
 
-def _local_gbn(n_samples, n_inputs, p_switch, rng, max_tries=1000):
-    """Tulleken's GBN, +-1, switching with probability *p_switch* per sample, independent per input; a
-    realisation is redrawn until its switch count lies within 80-120 % of the expected ``n p`` and no run is longer
-    than 2.5 mean switching times (the Delft/Tulleken checks of method.md sec. 1, with E[T_sw] for ts).
-    Stand-in until ``sysid.gbn`` (issue 3) lands."""
-    out = np.empty((n_samples, n_inputs))
-    for j in range(n_inputs):
-        for _ in range(max_tries):
-            sw = rng.random(n_samples - 1) < p_switch
-            edges = np.concatenate([[0], np.flatnonzero(sw) + 1, [n_samples]])
-            if (0.8 * n_samples * p_switch <= sw.sum() <= 1.2 * n_samples * p_switch
-                    and np.diff(edges).max() <= 2.5 / p_switch):
-                break
-        else:
-            raise RuntimeError("no GBN realisation passed the switch-count check")
-        s0 = 1.0 if rng.random() < 0.5 else -1.0
-        out[:, j] = s0 * np.concatenate([[1.0], np.cumprod(np.where(sw, -1.0, 1.0))])
-    return out
-
-
 def gbn_schedule(n_samples, rng):
-    """GBN test signal for both inputs in physical units (levels U0 +- AMPLITUDE), mean switching time T98/3."""
-    s = _local_gbn(n_samples, 2, DT / MEAN_SWITCH_TIME, rng)
-    return U0 + s * AMPLITUDE
+    """GBN test signal for both inputs in physical units (levels U0 +- AMPLITUDE), mean switching time T98/3.
+
+    :func:`sysid.gbn` with ``settling_time = T98`` and Zhu's rule, with its Tulleken realisation check.
+    """
+    import sysid
+
+    levels = [(U0[j] - AMPLITUDE[j], U0[j] + AMPLITUDE[j]) for j in range(2)]
+    return np.asarray(sysid.gbn(n_samples, 2, settling_time=SETTLING_TIME, rule="zhu", dt=DT, levels=levels,
+                                rng=rng), dtype=float)
 
 
 @dataclass
