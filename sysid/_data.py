@@ -90,8 +90,8 @@ def _frozen(name: str, value, n_rows: int | None = None) -> np.ndarray:
         r, c = np.argwhere(bad)[0]
         raise DataError(f"{name} must be finite, got {arr[r, c]!r} at sample {r}, channel {c} "
                         f"({int(bad.sum())} non-finite values); choose a nan_policy when reading the log")
-    arr.flags.writeable = False
-    return arr
+    # backed by an immutable bytes object, so no view of it can ever be made writeable again
+    return np.frombuffer(np.ascontiguousarray(arr).tobytes(), dtype=float).reshape(arr.shape)
 
 
 class IOData:
