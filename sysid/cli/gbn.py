@@ -170,11 +170,14 @@ def run(args) -> int:
             rng=args.seed, check=not args.no_check, max_tries=args.max_tries)
     frame = pd.DataFrame(u, columns=headers)
     frame.insert(0, "time", time_col)
-    if args.plot is not None and not args.force:
+    if args.plot is not None:  # fail before writing anything
         from pathlib import Path
 
-        if Path(args.plot).exists():
+        plot = Path(args.plot)
+        if not args.force and plot.exists():
             raise FileExistsError(f"output {args.plot!r} exists; pass --force to overwrite it")
+        if not (plot.parent if str(plot.parent) else Path(".")).is_dir():
+            raise FileNotFoundError(f"output directory {str(plot.parent)!r} does not exist")
     with atomic_path(args.output, force=args.force) as tmp:
         frame.to_csv(tmp, index=False)
     if args.plot is not None:
