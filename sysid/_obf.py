@@ -1,0 +1,1351 @@
+"""Generalised orthonormal basis function (GOBF) estimation of MIMO output-error models.
+
+The model of output ``i`` is linear in its coefficients for a fixed pole set per input channel,
+
+.. math:: y_i(t) = \\sum_j L_{ij}^T \\, V_j(q)\\, u_j(t - d_{ij}) + e_i(t),
+
+where ``V_j(z) = (zI - A_j)^{-1} B_j`` are the states of the balanced (orthonormal) realisation of the inner
+function built from the poles of input ``j`` (Heuberger, Van den Hof, Bosgra 1995; Van den Hof, Heuberger, Bokor
+1995; method note ``../shared/docs/method.md`` section 3).  The regressors depend on the inputs only, so the least
+squares estimate is an output-error estimate: consistent under open-loop data for coloured noise, with prediction
+error equal to simulation error.
+
+Building blocks, in the order they are used:
+
+* the inner function is a cascade of balanced first-order sections (real poles) and second-order sections
+  (complex pairs); the cascade keeps ``[[A, B], [C, D]]`` orthogonal and never forms the inner function as one
+  polynomial (ill-conditioned for clustered poles near ``z = 1``, method note section 3);
+* regressors are computed section by section with :func:`scipy.signal.lfilter` (compiled loops), never with a
+  Python loop over samples;
+* least squares by Householder QR (:func:`numpy.linalg.qr`); the parameter covariance comes from the triangular
+  factor by triangular solves; ``(Phi^T Phi)^{-1}`` is never formed;
+* automatic poles: a fixed-denominator output-error fit with a dense set of real poles spread over the plant's
+  time scales, reduced per input channel by square-root balanced truncation (discrete Gramians), whose poles start
+  a variable-projection Gauss-Newton / Levenberg-Marquardt minimisation of the output-error cost over the pole
+  locations of every input channel (Golub and Pereyra 1973; Kaufman 1975 Jacobian).  Poles are parameterised as
+  ``xi = exp(s dt)`` with second-order sections ``s^2 + c1 s + c0`` and ``c1, c0 > 0`` on a log scale, so every
+  iterate is stable, complex pairs stay conjugate and real pairs may turn complex (and back) smoothly.
+"""
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import control
+import numpy as np
+import pandas as pd
+import scipy.linalg
+import scipy.signal
+
+from ._data import IOData, as_experiments, jsonable
+from ._errors import DataError, IllConditionedWarning, SolverError
+from ._util import check_choice, check_int, describe
+
+__all__ = ["obf_basis", "estimate_obf", "OBFResult", "OBFFrequencyResponse"]
+
+
+# ============================================================================================== poles and sections
+def _canonical_poles(poles, name: str = "poles", *, dt: float | None = None, domain: str = "z") -> np.ndarray:
+    """Validate a pole set; return discrete poles (complex array), conjugate pairs complete, |xi| < 1."""
+    check_choice("domain", domain, {"z", "s"})
+    try:
+        p = np.array(poles, dtype=complex).ravel()
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be a sequence of numbers, got {describe(poles)}") from None
+    if p.size == 0:
+        raise ValueError(f"{name} must hold at least one pole, got an empty set")
+    if not np.all(np.isfinite(p)):
+        raise ValueError(f"{name} must be finite, got {p.tolist()!r}")
+    if domain == "s":
+        if dt is None:
+            raise ValueError("continuous-time poles (domain='s') need the sample time dt")
+        if np.any(p.real >= 0):
+            raise ValueError(f"{name}: continuous-time poles must have negative real part (stable), got "
+                             f"{p[p.real >= 0].tolist()!r}")
+        p = np.exp(p * float(dt))
+    mag = np.abs(p)
+    if np.any(mag >= 1.0):
+        raise ValueError(f"{name}: discrete poles must lie strictly inside the unit circle (|xi| < 1), got "
+                         f"{p[mag >= 1].tolist()!r}; pass domain='s' for continuous-time poles in rad/s")
+    tol = 1e-10
+    real = p[np.abs(p.imag) <= tol * np.maximum(1.0, mag)].real
+    upper = p[p.imag > tol * np.maximum(1.0, mag)]
+    lower = p[p.imag < -tol * np.maximum(1.0, mag)]
+    if len(upper) != len(lower) or not np.allclose(np.sort_complex(upper), np.sort_complex(lower.conj()),
+                                                   rtol=1e-8, atol=1e-12):
+        raise ValueError(f"{name}: complex poles must come in conjugate pairs, got {p.tolist()!r}")
+    out = list(real.astype(complex))
+    for q in np.sort_complex(upper):
+        out += [q, q.conjugate()]
+    return np.array(out, dtype=complex)
+
+
+@dataclass(frozen=True)
+class _Section:
+    """One balanced all-pass section: first order (real pole) or second order (complex pair).
+
+    ``A, B, C, D`` is the balanced realisation (``[[A, B], [C, D]]`` orthogonal).  The states are computed from the
+    companion-form states ``xc`` (one ``lfilter`` call) as ``x = T^{-1} xc``; ``Cc`` maps ``xc`` to the all-pass
+    output: ``w_out = Cc xc + D w_in``.
+    """
+
+    order: int
+    den: np.ndarray          # z^{-1} polynomial [1, a1(, a0)]
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: float
+    T: np.ndarray            # x = T^{-1} xc
+    Cc: np.ndarray           # w_out = Cc @ xc + D w_in
+
+
+def _section_real(xi: float) -> _Section:
+    s = np.sqrt(1.0 - xi * xi)
+    return _Section(1, np.array([1.0, -xi]), np.array([[xi]]), np.array([[s]]), np.array([[s]]), -xi,
+                    np.array([[1.0 / s]]), np.array([s * s]))
+
+
+def _section_pair(xi: complex) -> _Section:
+    a1 = -2.0 * xi.real
+    a0 = abs(xi) ** 2
+    Ac = np.array([[-a1, -a0], [1.0, 0.0]])
+    Bc = np.array([[1.0], [0.0]])
+    Cc = np.array([a1 * (1.0 - a0), 1.0 - a0 * a0])
+    # A P A^T - P + B B^T = 0 as a 4x4 linear system (cheaper than a general Lyapunov solver)
+    P = np.linalg.solve(np.eye(4) - np.kron(Ac, Ac), (Bc @ Bc.T).ravel()).reshape(2, 2)
+    P = 0.5 * (P + P.T)
+    try:
+        T = np.linalg.cholesky(P)
+    except np.linalg.LinAlgError:
+        raise ValueError(f"the complex pole pair {xi!r} is too close to the real axis and the unit circle to build "
+                         "a balanced section; give it as two real poles") from None
+    A = scipy.linalg.solve_triangular(T, Ac @ T, lower=True)
+    B = scipy.linalg.solve_triangular(T, Bc, lower=True)
+    C = (Cc @ T)[None, :]
+    return _Section(2, np.array([1.0, a1, a0]), A, B, C, a0, T, Cc)
+
+
+def _sections(poles: np.ndarray) -> list[_Section]:
+    """Sections in the order of *poles* (canonical: real poles as given, then conjugate pairs)."""
+    out = []
+    k = 0
+    while k < len(poles):
+        p = poles[k]
+        if p.imag == 0.0:
+            out.append(_section_real(float(p.real)))
+            k += 1
+        else:
+            out.append(_section_pair(complex(p.real, abs(p.imag))))
+            k += 2
+    return out
+
+
+def _cascade_ss(sections: list[_Section]):
+    """State-space (A, B, C, D) of the cascade of the sections (first section driven by the input)."""
+    A = np.zeros((0, 0))
+    B = np.zeros((0, 1))
+    C = np.zeros((1, 0))
+    D = np.ones((1, 1))
+    for s in sections:
+        n0, m = A.shape[0], s.order
+        An = np.zeros((n0 + m, n0 + m))
+        An[:n0, :n0] = A
+        An[n0:, :n0] = s.B @ C
+        An[n0:, n0:] = s.A
+        Bn = np.vstack([B, s.B @ D])
+        Cn = np.hstack([s.D * C, s.C])
+        Dn = s.D * D
+        A, B, C, D = An, Bn, Cn, Dn
+    return A, B, C, D
+
+
+def obf_basis(poles, dt=True, *, domain: str = "z") -> control.StateSpace:
+    """Balanced realisation of the inner (all-pass) function of a pole set.
+
+    The inner function is :math:`G_b(z) = \\prod_k (1 - \\bar\\xi_k z)/(z - \\xi_k)` (method note section 3).  Its
+    realisation is built as a cascade of balanced first-order sections
+    ``(xi, sqrt(1 - xi^2), sqrt(1 - xi^2), -xi)`` for real poles and second-order sections balanced by the
+    Cholesky factor of their Gramian for complex pairs, so that ``[[A, B], [C, D]]`` is orthogonal
+    (Heuberger, Van den Hof, Bosgra 1995, Prop. 2-3).  The states ``(zI - A)^{-1} B`` are the orthonormal basis
+    functions: Takenaka-Malmquist functions for distinct real poles (Ninness and Gustafsson 1997, eq. 9),
+    Laguerre functions for one repeated real pole, Kautz functions for a repeated complex pair.
+
+    Parameters
+    ----------
+    poles : sequence of complex
+        Discrete poles ``xi`` (``|xi| < 1``), or continuous-time poles in rad/s with ``domain="s"``.  Complex poles
+        must come in conjugate pairs.  Order matters (it is the order of the basis functions).
+    dt : float or True
+        Sample time of the returned model (``True``: unspecified).  Needed with ``domain="s"``.
+    domain : {"z", "s"}
+        Whether *poles* are discrete or continuous-time.
+
+    Returns
+    -------
+    control.StateSpace
+        Discrete, one input ``u``, one output ``allpass``, states ``x1..xn``.
+
+    References
+    ----------
+    P. S. C. Heuberger, P. M. J. Van den Hof, O. H. Bosgra, "A generalized orthonormal basis for linear dynamical
+    systems", IEEE TAC 40(3):451-465, 1995.  B. Ninness, F. Gustafsson, "A unifying construction of orthonormal
+    bases for system identification", IEEE TAC 42(4):515-521, 1997.
+
+    Examples
+    --------
+    >>> import numpy as np, sysid
+    >>> G = sysid.obf_basis([0.9, 0.5 + 0.3j, 0.5 - 0.3j], dt=1.0)
+    >>> M = np.block([[G.A, G.B], [G.C, G.D]])
+    >>> bool(np.allclose(M.T @ M, np.eye(4)))
+    True
+    """
+    if dt is not True:
+        from ._util import check_positive
+        dt = check_positive("dt", dt)
+    p = _canonical_poles(poles, dt=None if dt is True else dt, domain=domain)
+    A, B, C, D = _cascade_ss(_sections(p))
+    return control.ss(A, B, C, D, dt, inputs=["u"], outputs=["allpass"],
+                      states=[f"x{k + 1}" for k in range(A.shape[0])])
+
+
+def _channel_regressors(u: np.ndarray, sections: list[_Section], *, allpass_out: bool = False):
+    """Basis states driven by the signal *u* (1-D, zero initial state), shape (len(u), n_states); with
+    *allpass_out* also the output of the inner function (the signal that drives the next section)."""
+    w = u
+    cols = []
+    for s in sections:
+        if s.order == 1:
+            xc = scipy.signal.lfilter([0.0, 1.0], s.den, w)
+            cols.append(xc * s.B[0, 0])
+            w = s.Cc[0] * xc + s.D * w
+        else:
+            xc1 = scipy.signal.lfilter([0.0, 1.0], s.den, w)
+            xc2 = np.empty_like(xc1)
+            xc2[0] = 0.0
+            xc2[1:] = xc1[:-1]
+            t = s.T
+            x1 = xc1 / t[0, 0]
+            x2 = (xc2 - t[1, 0] * x1) / t[1, 1]
+            cols += [x1, x2]
+            w = s.Cc[0] * xc1 + s.Cc[1] * xc2 + s.D * w
+    X = np.column_stack(cols) if cols else np.zeros((len(u), 0))
+    return (X, w) if allpass_out else X
+
+
+# ============================================================================================== pole parameters
+# Internal coordinates for the automatic pole search.  A "group" is a first-order factor (one real pole
+# xi = exp(-c)) or a second-order factor (xi = exp(s) with s^2 + c1 s + c0, c1, c0 > 0; s in units of 1/sample);
+# the free parameters are log c (or log c1, log c0).  Every value of the parameters is a stable pole set with
+# conjugate pairs, and two real poles can merge into a complex pair (and split again) smoothly.
+_LOG_C_MIN = np.log(1e-7)
+_LOG_C_MAX = np.log(20.0)
+
+
+def _cosh_sqrt(x: float) -> tuple[float, float]:
+    """``C(x) = cosh(sqrt(x))`` and ``C'(x) = sinh(sqrt(x)) / (2 sqrt(x))`` for real x of either sign."""
+    if abs(x) < 1e-10:
+        return 1.0 + x / 2.0, 0.5 + x / 12.0
+    if x > 0:
+        r = np.sqrt(x)
+        return float(np.cosh(r)), float(np.sinh(r) / (2 * r))
+    r = np.sqrt(-x)
+    return float(np.cos(r)), float(np.sin(r) / (2 * r))
+
+
+def _group_poles(kind: int, alpha: np.ndarray) -> np.ndarray:
+    if kind == 1:
+        return np.array([np.exp(-np.exp(alpha[0]))], dtype=complex)
+    c1, c0 = np.exp(alpha[0]), np.exp(alpha[1])
+    disc = c1 * c1 / 4.0 - c0
+    if disc >= 0:
+        r = np.sqrt(disc)
+        return np.exp(np.array([-c1 / 2 + r, -c1 / 2 - r], dtype=complex))
+    r = np.sqrt(-disc)
+    return np.exp(np.array([complex(-c1 / 2, r), complex(-c1 / 2, -r)]))
+
+
+def _group_den_and_grad(kind: int, alpha: np.ndarray):
+    """z^{-1} denominator of the group and d(den coefficients)/d(alpha), shape (kind, kind)."""
+    if kind == 1:
+        c = np.exp(alpha[0])
+        xi = np.exp(-c)
+        return np.array([1.0, -xi]), np.array([[c * xi]])          # d(-xi)/d alpha = c xi
+    c1, c0 = np.exp(alpha[0]), np.exp(alpha[1])
+    x = c1 * c1 / 4.0 - c0
+    C, S = _cosh_sqrt(x)
+    e = np.exp(-c1 / 2.0)
+    a1 = -2.0 * e * C
+    a0 = e * e
+    da1_dc1 = e * (C - c1 * S)
+    da1_dc0 = 2.0 * e * S
+    da0_dc1 = -a0
+    grad = np.array([[da1_dc1 * c1, da1_dc0 * c0], [da0_dc1 * c1, 0.0]])   # rows: a1, a0; cols: alpha1, alpha0
+    return np.array([1.0, a1, a0]), grad
+
+
+def _groups_from_poles(poles: np.ndarray) -> tuple[list[int], np.ndarray]:
+    """Group kinds and parameters for a discrete pole set (complex pairs -> second-order groups, real poles paired
+    by speed).  Negative real poles (not reachable in this parameterisation) are reflected to |xi|."""
+    poles = np.asarray(poles, dtype=complex)
+    s_real = []
+    kinds, alphas = [], []
+    tiny = np.exp(-np.exp(_LOG_C_MAX))
+    for p in poles:
+        if abs(p.imag) > 1e-12:
+            if p.imag > 0:
+                s = np.log(p)
+                c1, c0 = -2.0 * s.real, abs(s) ** 2
+                kinds.append(2)
+                alphas += [np.log(max(c1, 1e-7)), np.log(max(c0, 1e-14))]
+        else:
+            s_real.append(-np.log(min(max(abs(p.real), tiny), 1 - 1e-12)))
+    s_real = sorted(s_real)
+    while len(s_real) >= 2:
+        ca, cb = s_real.pop(0), s_real.pop(0)
+        kinds.append(2)
+        alphas += [np.log(ca + cb), np.log(ca * cb)]
+    if s_real:
+        kinds.append(1)
+        alphas.append(np.log(s_real[0]))
+    return kinds, np.clip(np.array(alphas, dtype=float), 2 * _LOG_C_MIN, _LOG_C_MAX)
+
+
+def _poles_from_groups(kinds: list[int], alpha: np.ndarray) -> np.ndarray:
+    out, k = [], 0
+    for kind in kinds:
+        out.append(_group_poles(kind, alpha[k:k + kind]))
+        k += kind
+    p = np.concatenate(out) if out else np.zeros(0, complex)
+    return _canonical_poles(p) if len(p) else p
+
+
+# ============================================================================================== the LS problem
+def _shift(X: np.ndarray, d: int) -> np.ndarray:
+    if d == 0:
+        return X
+    out = np.zeros_like(X)
+    if d < len(X):
+        out[d:] = X[:-d]
+    return out
+
+
+@dataclass
+class _Problem:
+    """The data of an estimation, arranged once: experiments' inputs, stacked outputs, delays, nuisance columns."""
+
+    us: list            # per experiment (N_e, n_u)
+    Y: np.ndarray       # (N_tot, n_y) stacked
+    delays: np.ndarray  # (n_y, n_u) int
+    nuisance: np.ndarray  # (N_tot, n_nuis) columns added to every output's regression (not part of the model)
+    keep: np.ndarray    # boolean (N_tot,) rows in the cost (False: discarded transient)
+    out_groups: list = field(default_factory=list)   # list of (output indices, delay row)
+
+    def __post_init__(self):
+        rows = {}
+        for i, row in enumerate(map(tuple, self.delays)):
+            rows.setdefault(row, []).append(i)
+        self.out_groups = [(idx, np.array(row, int)) for row, idx in rows.items()]
+        self.bounds = np.cumsum([0] + [len(u) for u in self.us])
+
+    @property
+    def n_inputs(self):
+        return self.us[0].shape[1]
+
+    @property
+    def n_outputs(self):
+        return self.Y.shape[1]
+
+
+def _base_regressors(prob: _Problem, sections_per_input):
+    """Per experiment, per input: basis states driven by that input, zero initial state."""
+    return [[_channel_regressors(u[:, j], sections_per_input[j]) for j in range(u.shape[1])] for u in prob.us]
+
+
+def _design(prob: _Problem, base, delay_row):
+    """Stacked regressor matrix for outputs sharing *delay_row*, columns input-major, then nuisance columns."""
+    blocks = []
+    for e, per_in in enumerate(base):
+        blocks.append(np.hstack([_shift(X, int(delay_row[j])) for j, X in enumerate(per_in)]))
+    Phi = np.vstack(blocks) if len(blocks) > 1 else blocks[0]
+    if prob.nuisance.shape[1]:
+        Phi = np.hstack([Phi, prob.nuisance])
+    return Phi
+
+
+@dataclass
+class _Fit:
+    theta: np.ndarray          # (n_y, n_cols) incl. nuisance
+    resid: np.ndarray          # (N_tot, n_y) on kept rows (others zero)
+    R: list                    # per output group: upper-triangular factor (QR) or Cholesky factor of the Gram matrix
+    Phi: list                  # per output group: full design (all rows)
+    method: str = "qr"
+
+    def project_out(self, g: int, keep: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """``(I - P_Phi) d`` for the kept rows of output group *g* (d: (n_kept, k))."""
+        Pk = self.Phi[g][keep]
+        R = self.R[g]
+        z = scipy.linalg.solve_triangular(R, Pk.T @ d, trans="T")
+        return d - Pk @ scipy.linalg.solve_triangular(R, z)
+
+
+def _ls(prob: _Problem, sections_per_input, *, method: str = "qr") -> _Fit:
+    """Least squares per output group.  ``method="qr"``: Householder QR (final estimates, covariance);
+    ``"gram"``: Cholesky of the Gram matrix, used inside the pole search only (falls back to QR when the Gram
+    matrix is badly conditioned).  Neither forms an inverse."""
+    base = _base_regressors(prob, sections_per_input)
+    n_y = prob.n_outputs
+    ncol = sum(sum(s.order for s in secs) for secs in sections_per_input) + prob.nuisance.shape[1]
+    theta = np.zeros((n_y, ncol))
+    resid = np.zeros_like(prob.Y)
+    Rs, Phis = [], []
+    keep = prob.keep
+    used = "qr"
+    for idx, row in prob.out_groups:
+        Phi = _design(prob, base, row)
+        Pk = Phi[keep]
+        Yk = prob.Y[keep][:, idx]
+        R = None
+        if method == "gram":
+            G = Pk.T @ Pk
+            try:
+                R = scipy.linalg.cholesky(G, lower=False, check_finite=False)
+                dg = np.abs(np.diag(R))
+                if dg.min() <= 1e-6 * dg.max():
+                    R = None
+            except np.linalg.LinAlgError:
+                R = None
+            if R is not None:
+                used = "gram"
+                c = scipy.linalg.solve_triangular(R, Pk.T @ Yk, trans="T")
+                th = scipy.linalg.solve_triangular(R, c)
+                r = np.zeros((len(prob.Y), len(idx)))
+                r[keep] = Yk - Pk @ th
+        if R is None:
+            Q, R = scipy.linalg.qr(Pk, mode="economic", check_finite=False)
+            c = Q.T @ Yk
+            th = scipy.linalg.solve_triangular(R, c)
+            r = np.zeros((len(prob.Y), len(idx)))
+            r[keep] = Yk - Q @ c
+        theta[idx] = th.T
+        resid[:, idx] = r
+        Rs.append(R)
+        Phis.append(Phi)
+    return _Fit(theta, resid, Rs, Phis, used)
+
+
+# ============================================================================================== variable projection
+def _layout_sections(layout, alpha):
+    """Sections per input channel from the group layout ``[[kinds of input 0], [kinds of input 1], ...]``."""
+    secs, k = [], 0
+    for kinds in layout:
+        n = sum(kinds)
+        p = _poles_from_groups(kinds, alpha[k:k + n])
+        secs.append(_sections(p))
+        k += n
+    return secs
+
+
+def _vp_residual(prob: _Problem, layout, alpha, weights, *, jacobian: bool):
+    """Weighted output-error residual of the projected (separable) problem and, optionally, its Kaufman Jacobian."""
+    secs = _layout_sections(layout, alpha)
+    fit = _ls(prob, secs, method="gram")
+    keep = prob.keep
+    r = (fit.resid[keep] * weights).T.ravel()
+    if not jacobian:
+        return r, None, fit, secs
+    n_y = prob.n_outputs
+    nk = int(keep.sum())
+    n_par = len(alpha)
+    J = np.zeros((n_y, nk, n_par))
+    col0 = np.cumsum([0] + [sum(s.order for s in ss) for ss in secs])
+    bounds = list(zip(prob.bounds[:-1], prob.bounds[1:]))
+    for g, (idx, row) in enumerate(prob.out_groups):
+        Phi = fit.Phi[g]
+        D = np.zeros((len(prob.Y), n_par, len(idx)))
+        pk = 0
+        for j, kinds in enumerate(layout):
+            cols = slice(col0[j], col0[j + 1])
+            # contribution of input j to each output of the group: (N_tot, len(idx))
+            yj = Phi[:, cols] @ fit.theta[idx][:, cols].T
+            for kind in kinds:
+                den, grad = _group_den_and_grad(kind, alpha[pk:pk + kind])
+                for a, b in bounds:
+                    v = scipy.signal.lfilter([1.0], den, yj[a:b], axis=0)
+                    # d yhat / d den[m] = -q^{-m} v  (m = 1..kind), per experiment
+                    for m in range(1, kind + 1):
+                        for q in range(kind):
+                            if grad[m - 1, q] != 0.0:
+                                D[a + m:b, pk + q] -= grad[m - 1, q] * v[:b - a - m]
+                pk += kind
+        Dk = D[keep].reshape(nk, n_par * len(idx))
+        Dk = fit.project_out(g, keep, Dk).reshape(nk, n_par, len(idx))
+        J[idx] = -(Dk * weights[idx]).transpose(2, 0, 1)
+    return r, J.reshape(n_y * nk, len(alpha)), fit, secs
+
+
+def _slowest_rate(layout, alpha) -> float:
+    """min over all poles of -log|xi| (per-sample decay rate of the slowest pole)."""
+    rates, k = [], 0
+    for kinds in layout:
+        for kind in kinds:
+            p = _group_poles(kind, alpha[k:k + kind])
+            rates.append(np.min(-np.log(np.abs(p))))
+            k += kind
+    return float(min(rates)) if rates else np.inf
+
+
+def _refine_poles(prob: _Problem, layout, alpha0, weights, *, max_iter: int = 50, tol: float = 1e-7,
+                  min_rate: float = 0.0):
+    """Levenberg-Marquardt on the variable-projection output-error cost over the pole parameters.
+
+    Safeguards: steps are limited to a factor e in each rate, the scaled Marquardt damping grows until the cost
+    decreases, and a step that would put a pole slower than *min_rate* (per sample; i.e. too close to z = 1 for
+    the record to resolve) is refused like a cost increase.
+    """
+    alpha = np.array(alpha0, float)
+    lo, hi = 2 * _LOG_C_MIN, 2 * _LOG_C_MAX
+    r, J, fit, secs = _vp_residual(prob, layout, alpha, weights, jacobian=True)
+    cost = float(r @ r)
+    lam = 1e-3
+    n_iter = 0
+    status = "max_iter"
+    history = [cost]
+    for n_iter in range(1, max_iter + 1):
+        H = J.T @ J
+        g = J.T @ r
+        dscale = np.sqrt(np.diag(H)).copy()
+        dscale[dscale == 0] = 1.0
+        Hs = H / np.outer(dscale, dscale)
+        gs = g / dscale
+        accepted = False
+        for _ in range(12):
+            # scaled Marquardt step: (Hs + lam I) z = -gs, step = z / dscale
+            w_, V_ = np.linalg.eigh(Hs)
+            z = -(V_ @ ((V_.T @ gs) / (np.clip(w_, 0.0, None) + lam)))
+            step = z / dscale
+            big = np.max(np.abs(step))
+            if big > 1.0:
+                step *= 1.0 / big
+            trial = np.clip(alpha + step, lo, hi)
+            if _slowest_rate(layout, trial) < min_rate:
+                lam *= 4.0
+                continue
+            rt, _, _, _ = _vp_residual(prob, layout, trial, weights, jacobian=False)
+            ct = float(rt @ rt)
+            if np.isfinite(ct) and ct < cost:
+                accepted = True
+                break
+            lam *= 4.0
+        if not accepted:
+            status = "converged (no decrease)"
+            break
+        rel = (cost - ct) / cost
+        alpha = trial
+        cost = ct
+        history.append(cost)
+        lam = max(lam / 3.0, 1e-9)
+        r, J, fit, secs = _vp_residual(prob, layout, alpha, weights, jacobian=True)
+        if rel < tol:
+            status = "converged"
+            break
+    return alpha, fit, secs, dict(n_iter=n_iter, status=status, cost=history)
+
+
+# ============================================================================================== initial poles
+def _sqrt_psd(M: np.ndarray) -> np.ndarray:
+    """A factor F with F F^T = M for a symmetric positive semi-definite M (eigenvalue route, robust)."""
+    s, U = np.linalg.eigh(0.5 * (M + M.T))
+    return U * np.sqrt(np.clip(s, 0.0, None))
+
+
+def _balanced_truncation(A, B, C, order: int | None = None):
+    """Square-root balanced truncation of a stable discrete model from its Gramians (Laub et al. 1987).
+
+    Returns (Ar, Br, Cr, hsv).  Works for poles close to z = 1 where slycot's ab09md declines.
+    """
+    P = scipy.linalg.solve_discrete_lyapunov(A, B @ B.T)
+    Qg = scipy.linalg.solve_discrete_lyapunov(A.T, C.T @ C)
+    Lp, Lq = _sqrt_psd(P), _sqrt_psd(Qg)
+    U, hsv, Vt = np.linalg.svd(Lq.T @ Lp)
+    if order is None:
+        return None, None, None, hsv
+    r = int(order)
+    s = np.sqrt(hsv[:r])
+    Tr = Lp @ Vt[:r].T / s
+    Tl = (U[:, :r].T @ Lq.T) / s[:, None]
+    return Tl @ A @ Tr, Tl @ B, C @ Tr, hsv
+
+
+def _dense_poles(n_samples: int, n: int = 12) -> np.ndarray:
+    """Real poles spread geometrically over the time scales a record of *n_samples* can resolve:
+    rates c = -log(xi) (per sample) from 2 / n_samples (slow) to 1.5 (fast)."""
+    c_min = min(2.0 / max(n_samples, 10), 0.05)
+    return np.exp(-np.geomspace(c_min, 1.5, n))
+
+
+def _truncated_poles(fit: _Fit, secs, weights, orders):
+    """Per input channel: poles of the square-root balanced truncation of the SIMO column model to ``orders[j]``,
+    output-weighted by *weights*.  Returns list of pole arrays and the HSVs."""
+    out, hsvs = [], []
+    k = 0
+    for j, ss in enumerate(secs):
+        A, B, _, _ = _cascade_ss(ss)
+        n = A.shape[0]
+        Cj = fit.theta[:, k:k + n] * weights[:, None]
+        k += n
+        r = int(orders[j])
+        Ar, _, _, hsv = _balanced_truncation(A, B, Cj, r)
+        hsvs.append(hsv)
+        out.append(np.linalg.eigvals(Ar) if r > 0 else np.zeros(0, complex))
+    return out, hsvs
+
+
+def _add_pole(layout, alpha, j: int, rate: float):
+    """Layout and parameters with one real pole of rate *rate* added to input *j* (merged with a first-order
+    group of that input into a second-order group, so that the pair may become complex)."""
+    new_layout = [list(k) for k in layout]
+    starts = np.cumsum([0] + [sum(k) for k in layout])
+    a_in = list(alpha[starts[j]:starts[j + 1]])
+    kinds = new_layout[j]
+    if 1 in kinds:
+        pos = kinds.index(1)
+        off = sum(kinds[:pos])
+        c_old = np.exp(a_in[off])
+        kinds[pos] = 2
+        a_in[off:off + 1] = [np.log(c_old + rate), np.log(c_old * rate)]
+    else:
+        kinds.append(1)
+        a_in.append(np.log(rate))
+    new_alpha = np.concatenate([alpha[:starts[j]], a_in, alpha[starts[j + 1]:]])
+    return new_layout, new_alpha
+
+
+def _grow_poles(prob: _Problem, weights, *, n_max, fixed_orders=None, min_rate, criterion="bic",
+                n_grid: int = 9, patience: int = 2, max_iter: int = 6):
+    """Stage-wise pole search: start with one pole per input, then repeatedly add the (input, rate) that lowers
+    the projected output-error cost most (grid over rates), refining all poles by variable projection after each
+    addition.  Returns the list of stage results (layout, alpha, fit, cost, orders)."""
+    n_u = prob.n_inputs
+    n_max = list(n_max)
+    target = None if fixed_orders is None else list(fixed_orders)
+    rates = np.geomspace(max(min_rate * 1.5, 1e-6), 2.0, n_grid)
+    # stage 1: one pole per input, chosen input by input on the rate grid
+    layout = [[] for _ in range(n_u)]
+    alpha = np.zeros(0)
+    stages = []
+
+    def cost_of(lay, al):
+        r, _, _, _ = _vp_residual(prob, lay, al, weights, jacobian=False)
+        return float(r @ r)
+
+    for j in range(n_u):
+        if target is not None and target[j] == 0:
+            continue
+        best = None
+        for c in rates:
+            lay, al = _add_pole(layout, alpha, j, c)
+            # inputs not yet given a pole get a provisional mid-range pole so the LS sees every input
+            lay2, al2 = lay, al
+            for jj in range(j + 1, n_u):
+                if not lay2[jj]:
+                    lay2, al2 = _add_pole(lay2, al2, jj, 0.05)
+            cst = cost_of(lay2, al2)
+            if best is None or cst < best[0]:
+                best = (cst, lay, al)
+        layout, alpha = best[1], best[2]
+    alpha, fit, secs, info = _refine_poles(prob, layout, alpha, weights, max_iter=max_iter, tol=1e-6,
+                                           min_rate=min_rate)
+    stages.append(dict(layout=layout, alpha=alpha, cost=info["cost"][-1], n_iter=info["n_iter"]))
+    best_crit, since_best = None, 0
+    while True:
+        orders = [sum(k) for k in layout]
+        if target is not None and orders == target:
+            break
+        cand = [j for j in range(n_u) if orders[j] < (n_max[j] if target is None else target[j])]
+        if not cand:
+            break
+        j, c = _best_new_pole(prob, layout, alpha, weights, cand, rates)
+        best = (None,) + _add_pole(layout, alpha, j, c)
+        layout, alpha = best[1], best[2]
+        alpha, fit, secs, info = _refine_poles(prob, layout, alpha, weights, max_iter=max_iter, tol=1e-6,
+                                               min_rate=min_rate)
+        stages.append(dict(layout=layout, alpha=alpha, cost=info["cost"][-1], n_iter=info["n_iter"]))
+        if target is None:
+            crit = _criterion_value(prob, stages[-1], weights, criterion)
+            if best_crit is None:
+                best_crit = _criterion_value(prob, stages[0], weights, criterion)
+            if crit < best_crit:
+                best_crit, since_best = crit, 0
+            else:
+                since_best += 1
+                if since_best >= patience:
+                    break
+    return stages
+
+
+def _best_new_pole(prob: _Problem, layout, alpha, weights, cand, rates):
+    """(input, rate) of the real pole whose basis function, appended to the cascade of that input, lowers the
+    weighted projected cost most.  Appending a pole keeps the existing basis functions (Takenaka-Malmquist
+    cascade), so each candidate is a rank-one update: decrease = sum_i w_i^2 (r_i^T phi)^2 / |phi|^2 with phi the
+    new column projected on the orthogonal complement of the current regressors."""
+    secs = _layout_sections(layout, alpha)
+    fit = _ls(prob, secs, method="gram")
+    keep = prob.keep
+    best = (-np.inf, cand[0], rates[0])
+    for j in cand:
+        ends = [_channel_regressors(u[:, j], secs[j], allpass_out=True)[1] for u in prob.us]
+        cols = []
+        for c in rates:
+            xi = np.exp(-c)
+            sec = _section_real(xi)
+            cols.append(np.concatenate([_channel_regressors(w, [sec]) for w in ends]))
+        X = np.column_stack([c_[:, 0] for c_ in cols])          # (N_tot, n_rates), no delay
+        gain = np.zeros(len(rates))
+        for g, (idx, row) in enumerate(prob.out_groups):
+            Xd = np.vstack([_shift(X[a:b], int(row[j])) for a, b in zip(prob.bounds[:-1], prob.bounds[1:])])
+            Xp = fit.project_out(g, keep, Xd[keep])
+            nrm = np.sum(Xp * Xp, axis=0)
+            nrm[nrm <= 0] = np.inf
+            rk = fit.resid[keep][:, idx] * weights[idx]
+            gain += np.sum((rk.T @ Xp) ** 2, axis=0) / nrm
+        k = int(np.argmax(gain))
+        if gain[k] > best[0]:
+            best = (gain[k], j, rates[k])
+    return best[1], best[2]
+
+
+def _n_model_params(prob: _Problem, layout) -> int:
+    """Real parameters of the model: coefficients (n_outputs x total basis size) plus one per pole."""
+    n_b = sum(sum(k) for k in layout)
+    return prob.n_outputs * n_b + n_b
+
+
+def _criterion_value(prob: _Problem, stage, weights, criterion: str) -> float:
+    """Information criterion of a stage on the weighted OE cost (N_eff = kept samples x outputs)."""
+    n = int(prob.keep.sum()) * prob.n_outputs
+    d = _n_model_params(prob, stage["layout"]) + prob.n_outputs * prob.nuisance.shape[1]
+    v = stage["cost"] / n
+    if criterion == "bic":
+        return n * np.log(v) + d * np.log(n)
+    if criterion == "aic":
+        return n * np.log(v) + 2 * d
+    if criterion in ("foe", "fpe"):
+        if d >= n:
+            return np.inf
+        return n * np.log(v * (1 + d / n) / (1 - d / n))
+    raise ValueError(f"criterion must be one of ['aic', 'bic', 'foe', 'fpe'], got {criterion!r}")
+
+
+# ============================================================================================== public estimator
+def _parse_delays(delays, n_y: int, n_u: int) -> np.ndarray:
+    if delays is None:
+        return np.zeros((n_y, n_u), int)
+    try:
+        d = np.array(delays, dtype=float)
+    except (TypeError, ValueError):
+        raise TypeError(f"delays must be an integer or an array of integers (samples), got {describe(delays)}") \
+            from None
+    if d.ndim == 0:
+        d = np.full((n_y, n_u), float(d))
+    elif d.ndim == 1 and d.size == n_u:
+        d = np.tile(d, (n_y, 1))
+    elif d.shape != (n_y, n_u):
+        raise ValueError(f"delays must be a scalar, one per input ({n_u}) or an (n_outputs, n_inputs) = "
+                         f"({n_y}, {n_u}) array of samples, got shape {d.shape}")
+    if not np.all(np.isfinite(d)) or np.any(d < 0) or np.any(d != np.round(d)):
+        raise ValueError(f"delays must be non-negative integers (samples), got {d.tolist()!r}")
+    return d.astype(int)
+
+
+def _parse_poles(poles, n_u: int, dt: float, domain: str) -> list[np.ndarray]:
+    seq = list(poles) if isinstance(poles, (list, tuple)) else None
+    if seq is not None and seq and all(isinstance(p, (list, tuple, np.ndarray)) for p in seq):
+        if len(seq) != n_u:
+            raise ValueError(f"poles given per input must be a list of {n_u} pole sets (one per input), got "
+                             f"{len(seq)}")
+        return [_canonical_poles(p, f"poles[{j}]", dt=dt, domain=domain) for j, p in enumerate(seq)]
+    p = _canonical_poles(poles, "poles", dt=dt, domain=domain)
+    return [p.copy() for _ in range(n_u)]
+
+
+def _nuisance_columns(exps: list[IOData], transient) -> tuple[np.ndarray, np.ndarray, dict]:
+    """Nuisance regressors (free responses of a recorded highpass prefilter, one block per experiment) and the
+    rows kept in the cost."""
+    n_tot = sum(e.n_samples for e in exps)
+    keep = np.ones(n_tot, bool)
+    info = {"transient": "none"}
+    if isinstance(transient, (int, np.integer)) and not isinstance(transient, bool):
+        k = check_int("transient", transient, minimum=0)
+        pos = 0
+        for e in exps:
+            keep[pos:pos + min(k, e.n_samples)] = False
+            pos += e.n_samples
+        info = {"transient": "discard", "discarded_samples_per_experiment": k}
+        return np.zeros((n_tot, 0)), keep, info
+    check_choice("transient", transient, {"auto", "none"})
+    if transient == "none":
+        return np.zeros((n_tot, 0)), keep, info
+    sos = None
+    for h in exps[0].history:
+        if h.get("step") == "highpass" and "sos" in h:
+            sos = np.asarray(h["sos"], float)
+    if sos is None:
+        return np.zeros((n_tot, 0)), keep, info
+    # free responses of the filter's poles: impulses at k = 0..order-1 through the all-pole cascade 1/den
+    den_only = sos.copy()
+    den_only[:, :3] = [1.0, 0.0, 0.0]
+    order = int(sum(2 if abs(s[5]) > 0 else (1 if abs(s[4]) > 0 else 0) for s in sos))
+    cols = []
+    pos = 0
+    for e in exps:
+        n = e.n_samples
+        for k in range(order):
+            imp = np.zeros(n)
+            if k < n:
+                imp[k] = 1.0
+            c = np.zeros(n_tot)
+            c[pos:pos + n] = scipy.signal.sosfilt(den_only, imp)
+            cols.append(c / max(np.linalg.norm(c), 1e-300))
+        pos += n
+    info = {"transient": "nuisance", "n_nuisance_per_experiment": order,
+            "modes": "free response of the recorded highpass filter poles"}
+    return np.column_stack(cols), keep, info
+
+
+def _model_ss(poles_per_input, theta_model, delays, dt, inputs, outputs, n_repeat):
+    """Discrete StateSpace of the GOBF model: per input a shift register (if delayed) and one basis generator
+    per distinct delay of that input."""
+    n_y, n_u = delays.shape
+    blocks_A, blocks = [], []  # each block: (A, Bu (n x n_u), Bs from register states, C (n_y x n))
+    offs = np.cumsum([0] + [len(p) * n_repeat for p in poles_per_input])
+    names = []
+    As, Bs_u, Cs = [], [], []
+    reg = []   # (input j, length)
+    # layout: registers first, then generators
+    reg_len = [int(delays[:, j].max()) for j in range(n_u)]
+    n_reg = sum(reg_len)
+    reg_off = np.cumsum([0] + reg_len)
+    gens = []
+    for j in range(n_u):
+        A, B, _, _ = _cascade_ss(_sections(np.tile(poles_per_input[j], n_repeat)))
+        for d in sorted(set(delays[:, j].tolist())):
+            gens.append((j, d, A, B))
+    n_gen = sum(g[2].shape[0] for g in gens)
+    n = n_reg + n_gen
+    At = np.zeros((n, n))
+    Bt = np.zeros((n, n_u))
+    Ct = np.zeros((n_y, n))
+    for j in range(n_u):
+        L = reg_len[j]
+        if L:
+            o = reg_off[j]
+            Bt[o, j] = 1.0
+            for k in range(1, L):
+                At[o + k, o + k - 1] = 1.0
+            names += [f"{inputs[j]}_delay{k + 1}" for k in range(L)]
+    pos = n_reg
+    for (j, d, A, B) in gens:
+        m = A.shape[0]
+        At[pos:pos + m, pos:pos + m] = A
+        if d == 0:
+            Bt[pos:pos + m, j] = B[:, 0]
+        else:
+            At[pos:pos + m, reg_off[j] + d - 1] = B[:, 0]
+        for i in range(n_y):
+            if delays[i, j] == d:
+                Ct[i, pos:pos + m] = theta_model[i, offs[j]:offs[j + 1]]
+        names += [f"{inputs[j]}_obf{k + 1}" + (f"_d{d}" if d else "") for k in range(m)]
+        pos += m
+    return control.ss(At, Bt, Ct, np.zeros((n_y, n_u)), dt, inputs=list(inputs), outputs=list(outputs),
+                      states=names)
+
+
+def estimate_obf(data, *, poles=None, n_poles=None, n_repeat: int = 1, delays=None, domain: str = "z",
+                 criterion: str = "bic", n_poles_max: int | None = None, transient="auto",
+                 max_iter: int = 50) -> "OBFResult":
+    """Estimate a MIMO output-error model with generalised orthonormal basis functions (GOBF).
+
+    For output ``i`` the model is ``y_i(t) = sum_j L_ij^T V_j(q) u_j(t - d_ij) + e_i(t)`` with ``V_j`` the
+    orthonormal basis functions of the poles of input ``j`` (see :func:`obf_basis`), repeated *n_repeat* times.
+    The coefficients ``L_ij`` are the least-squares (output-error) estimate, by QR; the poles are given or chosen
+    automatically.
+
+    Parameters
+    ----------
+    data : IOData or list of IOData
+        Estimation data (several experiments are stacked, each filtered from zero initial state).  The data's
+        preprocessing history is copied into the result; when it records a ``highpass`` prefilter, the filter's
+        free-response modes are added as nuisance regressors per output and experiment (method note section 2).
+    poles : sequence, or list of sequences (one per input), optional
+        Fixed basis poles: discrete (``|xi| < 1``), or continuous-time in rad/s with ``domain="s"``.  A single
+        sequence is used for every input.  Default: automatic (below).
+    n_poles : int or sequence of int, optional
+        Automatic poles only: number of poles per input channel (the GOBF "order"; one value for all inputs or
+        one per input).  Default: chosen by *criterion*.
+    n_repeat : int
+        Number of repetitions of the basis (the inner function is applied ``n_repeat`` times), default 1.
+    delays : int or array_like, optional
+        Dead times in samples: a scalar, one per input, or an ``(n_outputs, n_inputs)`` array.  Default 0.  The model
+        contains them (shift-register states).
+    domain : {"z", "s"}
+        Whether given *poles* are discrete or continuous-time (rad/s).
+    criterion : {"bic", "aic", "foe", "fpe"}
+        Automatic order: information criterion on the weighted output-error cost over the stage-wise pole search
+        (d counts the coefficients and one parameter per pole).
+    n_poles_max : int, optional
+        Automatic order: largest number of poles per input tried (default ``min(10, ...)`` limited by the data).
+    transient : {"auto", "none"} or int
+        ``"auto"``: nuisance regressors for a recorded highpass prefilter; ``"none"``; or a number of samples
+        dropped from the cost at the start of each experiment.
+    max_iter : int
+        Iterations of the final pole refinement.
+
+    Returns
+    -------
+    OBFResult
+
+    Notes
+    -----
+    Automatic poles (Van den Hof, Heuberger, Bokor 1995, section 6, made robust): a first output-error fit with
+    twelve real poles spread over the time scales the record resolves sets the output weights (inverse residual
+    standard deviations); then a stage-wise search starts from one pole per input and repeatedly appends the
+    (input, real pole) whose new basis function lowers the weighted output-error cost most (a rank-one update,
+    because appending a pole to a Takenaka-Malmquist cascade keeps the existing functions), and after each
+    addition refines all poles by Levenberg-Marquardt on the variable-projection cost (Golub and Pereyra 1973;
+    Kaufman's Jacobian).  Real poles of an input are grouped in pairs that may become complex.  The stage with the
+    best criterion is refined to convergence.  Poles are kept slower than z = exp(-0.2 / N) cannot go: the search
+    refuses poles whose time constant exceeds five record lengths.
+
+    The covariance of the coefficients is ``sigma_i^2 (R^T R)^{-1}`` from the QR factor of the regressors
+    (applied by triangular solves), conditional on the poles and assuming white output noise.
+
+    References
+    ----------
+    P. M. J. Van den Hof, P. S. C. Heuberger, J. Bokor, "System identification with generalized orthonormal basis
+    functions", Automatica 31(12):1821-1834, 1995.  G. H. Golub, V. Pereyra, "The differentiation of pseudo-inverses
+    and nonlinear least squares problems whose variables separate", SIAM J. Numer. Anal. 10(2):413-432, 1973.
+    L. Ljung, System Identification, 2nd ed., 1999, sections 4.2 and 7.3 (output-error models).
+    """
+    exps = as_experiments(data)
+    check_choice("domain", domain, {"z", "s"})
+    check_choice("criterion", criterion, {"bic", "aic", "foe", "fpe"})
+    n_repeat = check_int("n_repeat", n_repeat, minimum=1)
+    max_iter = check_int("max_iter", max_iter, minimum=0)
+    ref = exps[0]
+    n_y, n_u, dt = ref.n_outputs, ref.n_inputs, ref.dt
+    D = _parse_delays(delays, n_y, n_u)
+    us = [np.array(e.u, dtype=float) for e in exps]
+    Y = np.vstack([np.array(e.y, dtype=float) for e in exps])
+    U = np.vstack(us)
+    spread = np.max(np.abs(U - U.mean(axis=0)), axis=0)
+    scale_u = np.maximum(np.max(np.abs(U), axis=0), 1e-300)
+    for j in range(n_u):
+        if not spread[j] > 1e-12 * scale_u[j] or not np.any(U[:, j] != U[0, j]):
+            raise DataError(f"input {ref.inputs[j]!r} is not excited (constant {U[0, j]:g} over all "
+                            f"{len(U)} samples); remove it (data.select) or give data with excitation")
+    nuis, keep, tinfo = _nuisance_columns(exps, transient)
+    prob = _Problem(us, Y, D, nuis, keep)
+    n_keep = int(keep.sum())
+
+    auto = poles is None
+    if not auto and n_poles is not None:
+        raise ValueError("give either poles (fixed) or n_poles (automatic poles), not both")
+    if auto and n_poles is not None:
+        npl = np.array(n_poles).ravel()
+        if npl.size == 1:
+            npl = np.repeat(npl, n_u)
+        if npl.size != n_u:
+            raise ValueError(f"n_poles must be one integer or one per input ({n_u}), got {describe(n_poles)}")
+        fixed_orders = [check_int("n_poles", int(v) if float(v).is_integer() else v, minimum=1) for v in npl]
+    else:
+        fixed_orders = None
+
+    def need(n_b_total):
+        return n_b_total * n_repeat + nuis.shape[1]
+
+    search_info = {}
+    weights = np.ones(n_y)
+    if auto:
+        cap = max(1, int((n_keep // 3 - nuis.shape[1]) // max(n_u, 1)))
+        if n_poles_max is None:
+            n_max = min(10, cap)
+        else:
+            n_max = check_int("n_poles_max", n_poles_max, minimum=1)
+        if fixed_orders is not None and need(sum(fixed_orders)) >= n_keep:
+            raise DataError(f"too few samples: {n_keep} samples in the cost for {need(sum(fixed_orders))} "
+                            "parameters per output; use fewer poles or more data")
+        if need(n_u) >= n_keep:
+            raise DataError(f"too few samples: {n_keep} samples in the cost cannot fit even one pole per input "
+                            f"({need(n_u)} parameters per output)")
+        min_rate = 0.2 / max(len(u) for u in us)
+        dense = [_sections(_canonical_poles(_dense_poles(n_keep, min(12, max(1, (n_keep - 1 - nuis.shape[1])
+                                                                            // (2 * n_u))))))] * n_u
+        f0 = _ls(prob, dense)
+        sd = np.sqrt(np.sum(f0.resid[keep] ** 2, axis=0) / max(n_keep - 1, 1))
+        weights = 1.0 / np.maximum(sd, 1e-300 + 1e-12 * np.abs(Y).max(axis=0))
+        stages = _grow_poles(prob, weights, n_max=[n_max] * n_u, fixed_orders=fixed_orders, min_rate=min_rate,
+                             criterion=criterion)
+        crits = [_criterion_value(prob, s, weights, criterion) for s in stages]
+        pick = len(stages) - 1 if fixed_orders is not None else int(np.argmin(crits))
+        st = stages[pick]
+        alpha, fit, secs, info = _refine_poles(prob, st["layout"], st["alpha"], weights, max_iter=max_iter,
+                                               tol=1e-9, min_rate=min_rate)
+        poles_in = [_poles_from_groups(k, alpha[a:b]) for k, a, b in
+                    zip(st["layout"], np.cumsum([0] + [sum(k) for k in st["layout"]])[:-1],
+                        np.cumsum([sum(k) for k in st["layout"]]))]
+        search_info = dict(
+            stages=[dict(orders=[sum(k) for k in s["layout"]], cost=s["cost"], criterion=c, n_iter=s["n_iter"])
+                    for s, c in zip(stages, crits)],
+            picked=pick, n_iter=int(info["n_iter"] + sum(s["n_iter"] for s in stages)),
+            final_iterations=int(info["n_iter"]), status=info["status"], criterion=criterion)
+    else:
+        poles_in = _parse_poles(poles, n_u, dt, domain)
+        if need(sum(len(p) for p in poles_in)) >= n_keep:
+            raise DataError(f"too few samples: {n_keep} samples in the cost for "
+                            f"{need(sum(len(p) for p in poles_in))} parameters per output")
+    return _final_fit(exps, prob, poles_in, n_repeat, D, tinfo, weights, search_info, auto)
+
+
+def _final_fit(exps, prob, poles_in, n_repeat, D, tinfo, weights, search_info, auto):
+    ref = exps[0]
+    n_y, n_u, dt = ref.n_outputs, ref.n_inputs, ref.dt
+    secs = [_sections(np.tile(p, n_repeat)) for p in poles_in]
+    fit = _ls(prob, secs, method="qr")
+    keep = prob.keep
+    n_keep = int(keep.sum())
+    n_model = sum(sum(s.order for s in ss) for ss in secs)
+    cov = np.zeros((n_y, n_model, n_model))
+    sigma2 = np.zeros(n_y)
+    p_tot = fit.theta.shape[1]
+    for g, (idx, row) in enumerate(prob.out_groups):
+        R = fit.R[g]
+        dg = np.abs(np.diag(R))
+        cond = dg.max() / max(dg.min(), 1e-300)
+        if cond > 1e8:
+            warnings.warn(f"the GOBF regressors are ill-conditioned (diagonal ratio of the QR factor {cond:.1e}): "
+                          "poles nearly coincide, lie too close to z = 1 for the record length, or the input does "
+                          "not excite them; the coefficients and their covariance are unreliable", IllConditionedWarning,
+                          stacklevel=3)
+        Rinv_T = scipy.linalg.solve_triangular(R, np.eye(R.shape[0]), trans="T")  # R^{-T}: p x p, triangular solve
+        for i in idx:
+            s2 = float(fit.resid[keep, i] @ fit.resid[keep, i]) / max(n_keep - p_tot, 1)
+            sigma2[i] = s2
+            # cov = s2 (R^T R)^{-1} = s2 (R^{-1})(R^{-1})^T; take the model block
+            Ri = Rinv_T[:, :n_model]
+            cov[i] = s2 * (Ri.T @ Ri)
+    theta_model = fit.theta[:, :n_model]
+    model = _model_ss(poles_in, theta_model, D, dt, ref.inputs, ref.outputs, n_repeat)
+    # simulated (= predicted) output on the estimation data, per experiment
+    yhat = prob.Y - fit.resid
+    yhat_model = yhat.copy()
+    if prob.nuisance.shape[1]:
+        yhat_model = yhat - prob.nuisance @ fit.theta[:, n_model:].T
+    Yk = prob.Y[keep]
+    resid = fit.resid[keep]
+    fitp = 100.0 * (1.0 - np.linalg.norm(resid, axis=0) /
+                    np.maximum(np.linalg.norm(Yk - Yk.mean(axis=0), axis=0), 1e-300))
+    step = {"step": "estimate_obf", "poles_real": [np.real(p).tolist() for p in poles_in],
+            "poles_imag": [np.imag(p).tolist() for p in poles_in], "n_repeat": n_repeat,
+            "delays_samples": D.tolist(), "automatic_poles": bool(auto), **tinfo,
+            "n_experiments": len(exps), "n_samples": int(n_keep)}
+    if auto:
+        step.update(n_iter=search_info["n_iter"], criterion=search_info["criterion"],
+                    orders=[len(p) for p in poles_in])
+    history = ref.history + [jsonable(step)]
+    return OBFResult(model=model, poles=[p.copy() for p in poles_in], n_repeat=n_repeat, delays=D,
+                     params=theta_model, cov_params=cov, noise_variance=sigma2, residuals=fit.resid,
+                     fitted=yhat_model, measured=prob.Y.copy(), keep=keep.copy(), fit_percent=fitp,
+                     dt=dt, inputs=ref.inputs, outputs=ref.outputs, input_units=ref.input_units,
+                     output_units=ref.output_units, history=history, search=search_info,
+                     nuisance_params=fit.theta[:, n_model:].copy(), weights=weights,
+                     experiment_bounds=prob.bounds.copy(), _secs_poles=[np.tile(p, n_repeat) for p in poles_in])
+
+
+@dataclass(frozen=True)
+class OBFFrequencyResponse:
+    """Frequency response of a GOBF model with pointwise confidence regions.
+
+    Attributes
+    ----------
+    omega : ndarray (n_omega,)
+        Frequencies [rad/s].
+    response : ndarray complex (n_omega, n_outputs, n_inputs)
+    cov : ndarray (n_omega, n_outputs, n_inputs, 2, 2)
+        Covariance of ``(Re G, Im G)`` (delta method, exact for fixed poles: G is linear in the coefficients).
+    level : float
+        Confidence level of :attr:`lower` / :attr:`upper` and :meth:`contains`.
+    lower, upper : ndarray (n_omega, n_outputs, n_inputs)
+        Pointwise bounds on ``|G|``: ``|G| -/+ z std(|G|)`` (normal quantile z; delta method).
+    """
+
+    omega: np.ndarray
+    response: np.ndarray
+    cov: np.ndarray
+    level: float
+    lower: np.ndarray
+    upper: np.ndarray
+    inputs: list
+    outputs: list
+
+    @property
+    def magnitude(self) -> np.ndarray:
+        return np.abs(self.response)
+
+    @property
+    def std(self) -> np.ndarray:
+        """sqrt(E|G_hat - G|^2) per point (trace of the 2x2 covariance)."""
+        return np.sqrt(self.cov[..., 0, 0] + self.cov[..., 1, 1])
+
+    def contains(self, G) -> np.ndarray:
+        """Boolean (n_omega, n_outputs, n_inputs): is *G* (complex, same shape) inside the ``level`` confidence
+        ellipse of the complex estimate (chi-square with 2 degrees of freedom)?"""
+        from scipy.stats import chi2
+
+        G = np.asarray(G, dtype=complex)
+        if G.shape != self.response.shape:
+            raise ValueError(f"G must have shape {self.response.shape}, got {G.shape}")
+        d = G - self.response
+        v = np.stack([d.real, d.imag], axis=-1)
+        c = self.cov + 1e-300 * np.eye(2)
+        sol = np.linalg.solve(c, v[..., None])[..., 0]
+        return np.sum(v * sol, axis=-1) <= chi2.ppf(self.level, 2)
+
+    def to_dataframe(self) -> pd.DataFrame:
+        rows = []
+        for i, yo in enumerate(self.outputs):
+            for j, ui in enumerate(self.inputs):
+                for k, w in enumerate(self.omega):
+                    g = self.response[k, i, j]
+                    rows.append(dict(output=yo, input=ui, omega=w, real=g.real, imag=g.imag, magnitude=abs(g),
+                                     phase_deg=np.degrees(np.angle(g)), std=self.std[k, i, j],
+                                     lower=self.lower[k, i, j], upper=self.upper[k, i, j]))
+        return pd.DataFrame(rows)
+
+    def plot(self, ax=None):
+        """Magnitude with the confidence band, one axis per (output, input); returns the axes array."""
+        import matplotlib.pyplot as plt
+
+        n_y, n_u = len(self.outputs), len(self.inputs)
+        if ax is None:
+            _, ax = plt.subplots(n_y, n_u, figsize=(4 * n_u, 3 * n_y), squeeze=False, sharex=True)
+        ax = np.asarray(ax, dtype=object).reshape(n_y, n_u)
+        for i in range(n_y):
+            for j in range(n_u):
+                a = ax[i, j]
+                a.loglog(self.omega, self.magnitude[:, i, j], lw=1.2)
+                a.fill_between(self.omega, np.maximum(self.lower[:, i, j], 1e-300), self.upper[:, i, j],
+                               alpha=0.3, lw=0)
+                a.set_title(f"{self.inputs[j]} -> {self.outputs[i]}", fontsize=9)
+                if i == n_y - 1:
+                    a.set_xlabel("omega [rad/s]")
+        return ax
+
+
+@dataclass(frozen=True, eq=False)
+class OBFResult:
+    """Result of :func:`estimate_obf`.
+
+    Attributes
+    ----------
+    model : control.StateSpace
+        Discrete model (``dt``, named inputs and outputs) of the *preprocessed* data the fit used (see
+        :attr:`history`; :func:`sysid.save_model` undoes recorded scaling).
+    poles : list of ndarray
+        Discrete basis poles per input channel (one repetition).
+    params : ndarray (n_outputs, n_basis)
+        Coefficients ``L_ij`` per output, input-major (all basis functions of input 0, then input 1, ...).
+    cov_params : ndarray (n_outputs, n_basis, n_basis)
+        Covariance of each output's coefficients (conditional on the poles; white output noise).
+    noise_variance : ndarray (n_outputs,)
+        Residual variance per output (degrees-of-freedom corrected).
+    residuals : ndarray (n_samples, n_outputs)
+        Output errors on the estimation data (experiments stacked; zero on rows not in the cost).
+    fit_percent : ndarray (n_outputs,)
+        ``100 (1 - |y - y_hat| / |y - mean y|)`` on the estimation data (MATLAB's NRMSE fit).
+    search : dict
+        Automatic poles: the stages of the pole search (orders, cost, criterion, iterations), the stage picked,
+        the total number of Levenberg-Marquardt iterations and the final status.  Empty for fixed poles.
+    """
+
+    model: control.StateSpace
+    poles: list
+    n_repeat: int
+    delays: np.ndarray
+    params: np.ndarray
+    cov_params: np.ndarray
+    noise_variance: np.ndarray
+    residuals: np.ndarray
+    fitted: np.ndarray
+    measured: np.ndarray
+    keep: np.ndarray
+    fit_percent: np.ndarray
+    dt: float
+    inputs: list
+    outputs: list
+    input_units: list
+    output_units: list
+    history: list
+    search: dict
+    nuisance_params: np.ndarray
+    weights: np.ndarray
+    experiment_bounds: np.ndarray
+    _secs_poles: list
+
+    # ---------------------------------------------------------------------------------------------- derived
+    @property
+    def n_poles(self) -> list[int]:
+        """Number of basis poles per input channel (one repetition)."""
+        return [len(p) for p in self.poles]
+
+    @property
+    def n_params(self) -> int:
+        """Estimated real coefficients per output (model part; nuisance excluded)."""
+        return int(self.params.shape[1])
+
+    @property
+    def n_iterations(self) -> int:
+        return int(self.search.get("n_iter", 0))
+
+    def continuous_poles(self) -> list[np.ndarray]:
+        """Basis poles per input in rad/s (``log(xi) / dt``)."""
+        return [np.log(p.astype(complex)) / self.dt for p in self.poles]
+
+    def _basis_response(self, omega):
+        z = np.exp(1j * np.asarray(omega) * self.dt)
+        out = []
+        for p in self._secs_poles:
+            A, B, _, _ = _cascade_ss(_sections(p))
+            n = A.shape[0]
+            V = np.empty((len(z), n), complex)
+            T, Z = scipy.linalg.schur(A.astype(complex), output="complex")
+            Bt = Z.conj().T @ B[:, 0]
+            for k, zk in enumerate(z):
+                V[k] = Z @ scipy.linalg.solve_triangular(zk * np.eye(n) - T, Bt)
+            out.append(V)
+        return out
+
+    def frequency_response(self, omega, *, level: float = 0.95) -> OBFFrequencyResponse:
+        """Frequency response at *omega* [rad/s] with pointwise ``level`` confidence regions.
+
+        ``G_ij(e^{j omega dt}) = L_ij^T V_j(e^{j omega dt}) e^{-j omega d_ij dt}`` is linear in the coefficients,
+        so ``Cov(Re G, Im G) = [Re v, Im v]^T Cov(L_i) [Re v, Im v]`` exactly (for fixed poles).
+        """
+        from scipy.stats import norm
+
+        omega = np.asarray(omega, dtype=float).ravel()
+        if omega.size == 0 or not np.all(np.isfinite(omega)) or np.any(omega < 0):
+            raise ValueError(f"omega must be a non-empty array of finite frequencies >= 0 [rad/s], got "
+                             f"{describe(omega)}")
+        level = float(level)
+        if not 0 < level < 1:
+            raise ValueError(f"level must lie strictly between 0 and 1, got {level!r}")
+        V = self._basis_response(omega)
+        n_y, n_u = len(self.outputs), len(self.inputs)
+        offs = np.cumsum([0] + [v.shape[1] for v in V])
+        G = np.zeros((len(omega), n_y, n_u), complex)
+        C = np.zeros((len(omega), n_y, n_u, 2, 2))
+        for i in range(n_y):
+            for j in range(n_u):
+                sl = slice(offs[j], offs[j + 1])
+                ph = np.exp(-1j * omega * self.dt * self.delays[i, j])
+                v = V[j] * ph[:, None]
+                G[:, i, j] = v @ self.params[i, sl]
+                S = self.cov_params[i][sl, sl]
+                M = np.stack([v.real, v.imag], axis=-1)          # (n_omega, n, 2)
+                C[:, i, j] = np.einsum("kna,nm,kmb->kab", M, S, M)
+        mag = np.abs(G)
+        u = np.stack([G.real, G.imag], axis=-1) / np.maximum(mag, 1e-300)[..., None]
+        var_mag = np.einsum("...a,...ab,...b->...", u, C, u)
+        zq = norm.ppf(0.5 + level / 2)
+        sd = np.sqrt(np.maximum(var_mag, 0))
+        return OBFFrequencyResponse(omega, G, C, level, np.maximum(mag - zq * sd, 0.0), mag + zq * sd,
+                                    list(self.inputs), list(self.outputs))
+
+    def to_continuous(self, *, delays: str = "raise") -> control.StateSpace:
+        """Continuous-time model by inverting the zero-order-hold discretisation (matrix logarithm).
+
+        ``[[A, B], [0, I]] = expm([[Ac, Bc], [0, 0]] dt)``; ``C, D`` are unchanged.  Needs every pole off the
+        closed negative real axis.  With dead times in the model, ``delays="omit"`` converts the delay-free part
+        (the dead times are in :attr:`delays` [samples]); the default raises.
+        """
+        check_choice("delays", delays, {"raise", "omit"})
+        if np.any(self.delays > 0) and delays == "raise":
+            raise ValueError(f"the model has dead times {self.delays.tolist()} samples, which a rational "
+                             "continuous model cannot hold; call to_continuous(delays='omit') and add them "
+                             "(e.g. as a Pade approximation)")
+        m = _model_ss(self.poles, self.params, np.zeros_like(self.delays), self.dt, self.inputs, self.outputs,
+                      self.n_repeat)
+        A, B, C, Dm = (np.asarray(x, float) for x in (m.A, m.B, m.C, m.D))
+        ev = np.linalg.eigvals(A)
+        bad = ev[(np.abs(ev.imag) < 1e-12) & (ev.real <= 0)]
+        if bad.size:
+            raise ValueError(f"poles {bad.tolist()} on the non-positive real axis have no continuous-time ZOH "
+                             "equivalent")
+        n, k = A.shape[0], B.shape[1]
+        M = np.zeros((n + k, n + k))
+        M[:n, :n], M[:n, n:], M[n:, n:] = A, B, np.eye(k)
+        Lg = scipy.linalg.logm(M) / self.dt
+        if np.max(np.abs(np.imag(Lg))) > 1e-8 * max(1.0, np.max(np.abs(Lg))):
+            raise SolverError("the matrix logarithm of the ZOH model is not real; the model has no continuous-time "
+                              "ZOH equivalent")
+        Lg = np.real(Lg)
+        return control.ss(Lg[:n, :n], Lg[:n, n:], C, Dm, 0, inputs=list(self.inputs), outputs=list(self.outputs))
+
+    # ---------------------------------------------------------------------------------------------- reports
+    def to_dataframe(self) -> pd.DataFrame:
+        """One row per output: fit %, residual standard deviation, coefficients estimated."""
+        return pd.DataFrame({"output": self.outputs, "fit_percent": self.fit_percent,
+                             "noise_std": np.sqrt(self.noise_variance),
+                             "n_params": [self.n_params] * len(self.outputs)})
+
+    def poles_table(self) -> pd.DataFrame:
+        """One row per (input, pole): discrete pole, continuous pole [rad/s], time constant [s]."""
+        rows = []
+        for name, p, s in zip(self.inputs, self.poles, self.continuous_poles()):
+            for pk, sk in zip(p, s):
+                rows.append(dict(input=name, pole=complex(pk), s=complex(sk),
+                                 time_constant=float(-1.0 / sk.real) if sk.real < 0 else np.inf))
+        return pd.DataFrame(rows)
+
+    def summary(self) -> str:
+        lines = [f"GOBF output-error model: {len(self.inputs)} inputs, {len(self.outputs)} outputs, dt = "
+                 f"{self.dt:g} s, {self.n_params} coefficients per output "
+                 f"(poles per input {self.n_poles}, basis repeated {self.n_repeat}x)"]
+        if self.search:
+            lines.append(f"Poles chosen automatically ({self.search['criterion']}): {len(self.search['stages'])} "
+                         f"stages, {self.search['n_iter']} Levenberg-Marquardt iterations, final "
+                         f"{self.search['status']}")
+        else:
+            lines.append("Poles fixed by the caller")
+        for name, p, s in zip(self.inputs, self.poles, self.continuous_poles()):
+            lines.append(f"  poles of {name}: " + ", ".join(f"{complex(q):.6g}" for q in p))
+            lines.append("    (rad/s)       " + ", ".join(f"{complex(q):.4g}" for q in s))
+        if np.any(self.delays):
+            lines.append(f"Delays [samples]: {self.delays.tolist()}")
+        for name, f, s2 in zip(self.outputs, self.fit_percent, self.noise_variance):
+            lines.append(f"  fit {name}: {f:6.2f} %   residual std {np.sqrt(s2):.4g}")
+        return "\n".join(lines)
+
+    def __str__(self) -> str:
+        return self.summary()
+
+    def plot(self, ax=None):
+        """Measured versus simulated outputs on the estimation data (paper Fig. 4 style); returns the axes."""
+        import matplotlib.pyplot as plt
+
+        n_y = len(self.outputs)
+        if ax is None:
+            _, ax = plt.subplots(n_y, 1, figsize=(8, 2.2 * n_y), sharex=True, squeeze=False)
+            ax = ax[:, 0]
+        ax = list(np.atleast_1d(ax))
+        if len(ax) != n_y:
+            raise ValueError(f"ax must hold {n_y} axes (one per output), got {len(ax)}")
+        t = np.arange(len(self.measured)) * self.dt
+        for i, a in enumerate(ax):
+            a.plot(t, self.measured[:, i], lw=0.8, color="0.5", label="measured")
+            a.plot(t, self.fitted[:, i], lw=1.0, label=f"simulated (fit {self.fit_percent[i]:.1f} %)")
+            unit = self.output_units[i]
+            a.set_ylabel(f"{self.outputs[i]} [{unit}]" if unit else self.outputs[i])
+            a.legend(loc="best", fontsize=8)
+        ax[-1].set_xlabel("time [s]")
+        return ax
