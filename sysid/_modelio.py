@@ -105,7 +105,7 @@ def _history_delays(history: list[dict], inputs: list[str], outputs: list[str], 
 
     A shift advances an output by ``d`` samples (``y_i(t) -> y_i(t + d)``) or delays an input; both remove ``d``
     samples of dead time from every transfer to that output or from that input.  Accepted step layouts
-    (``"step": "shift"``): ``"io_delays"`` (an (n_y, n_u) matrix), ``"output_delays"`` / ``"input_delays"``
+    (``"step": "shift"``): ``"delays_samples"`` with ``"dt"`` (as written by :func:`sysid.shift`), ``"io_delays"`` (an (n_y, n_u) matrix), ``"output_delays"`` / ``"input_delays"``
     (per-channel vectors or ``{name: d}``), or ``"delays"`` (a per-output vector / mapping).  Values are in samples
     unless the step says ``"unit": "s"``; the step's own ``"dt"`` (else the model's) converts them to seconds.
     """
@@ -140,6 +140,14 @@ def _history_delays(history: list[dict], inputs: list[str], outputs: list[str], 
             if step_dt is None or step_dt == 0:
                 raise DataError("a shift step in samples cannot be converted to seconds without a sample time")
             factor = float(step_dt)
+        if "delays_samples" in h:  # sysid.shift: d_ij = output_advance_i + input_delay_j, in samples
+            m = np.array(h["delays_samples"], dtype=float)
+            if m.shape != (n_y, n_u):
+                raise DataError(f"history shift step has delays_samples of shape {m.shape}, expected {(n_y, n_u)}")
+            if not step_dt:
+                raise DataError("a shift step in samples cannot be converted to seconds without a sample time")
+            total += float(step_dt) * m
+            continue
         if "io_delays" in h:
             m = np.array(h["io_delays"], dtype=float)
             if m.shape != (n_y, n_u):
