@@ -20,5 +20,6 @@ refers to the scaled loop ``Gs = L G R``, ``Ks = R^-1 K L^-1``.  Without a scali
 from __future__ import annotations
 
 from ._check import CheckResult, check, nyquist_count
+from ._qparam import QBasis, QParamResult, qparam_design
 
-__all__ = ["check", "CheckResult", "nyquist_count"]
+__all__ = ["qparam_design", "QParamResult", "QBasis", "check", "CheckResult", "nyquist_count"]
