@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import MappingProxyType
 
 import numpy as np
 import pandas as pd
@@ -41,12 +42,12 @@ __all__ = ["gbn", "gbn_spectrum", "gbn_design", "GBNDesign", "prbs", "rbs", "mul
 #: ``"zhu"``: E[T_sw] = T_98 / 3 (Zhu 2001); the ``"tulleken-*"`` rules are the Delft implementation of Tulleken's
 #: recommendations (I. Houtzager 2007): over-damped ``dt/ts``, oscillatory minimum-phase ``5 dt/ts``, oscillatory
 #: non-minimum-phase ``3 dt/ts``.
-GBN_RULES = {
+GBN_RULES = MappingProxyType({
     "zhu": 3.0,
     "tulleken-overdamped": 1.0,
     "tulleken-oscillatory": 5.0,
     "tulleken-nonminimum-phase": 3.0,
-}
+})
 
 # Realisation check (method.md §1, after the Delft implementation of Tulleken's recommendations), with the
 # mean switching time E[T_sw] in place of the Delft "ts" (there p_switch = dt/ts, so ts = E[T_sw]).
@@ -81,7 +82,8 @@ def _levels(levels, n_inputs: int) -> np.ndarray:
 
 
 def _rng(rng) -> np.random.Generator:
-    if rng is not None and not isinstance(rng, (int, np.integer, np.random.Generator, np.random.SeedSequence)):
+    if rng is not None and not isinstance(rng, (int, np.integer, np.random.Generator, np.random.BitGenerator,
+                                                np.random.SeedSequence)):
         raise TypeError(f"rng must be None, an integer seed, a SeedSequence or a numpy Generator, got {describe(rng)}")
     return np.random.default_rng(rng)
 
