@@ -547,10 +547,12 @@ class FrequencyFitResult:
             The axes drawn on (shape ``(2 n_outputs, n_inputs)``).
         """
         import matplotlib.pyplot as plt
+        from matplotlib.ticker import NullFormatter
 
         ny, nu = self.orders.shape
         if ax is None:
-            _, ax = plt.subplots(2 * ny, nu, figsize=(4.5 * nu, 3.2 * ny), sharex=True, squeeze=False)
+            _, ax = plt.subplots(2 * ny, nu, figsize=(5.5 * nu, 4.4 * ny), sharex=True, squeeze=False,
+                                 layout="constrained")
         ax = np.asarray(ax, dtype=object).reshape(-1)
         if ax.size != 2 * ny * nu:
             raise ValueError(f"ax must hold {2 * ny * nu} axes (2 per element: magnitude, phase), got {ax.size}")
@@ -564,16 +566,22 @@ class FrequencyFitResult:
                 am.loglog(w, np.abs(self.fitted[:, i, j]), "C1--", label=f"fit (order {self.orders[i, j]})")
                 aw = am.twinx()
                 aw.loglog(w, self.weight[:, i, j], "C2:", label="|weight|")
-                aw.set_ylabel("|w|", color="C2")
+                aw.yaxis.set_minor_formatter(NullFormatter())
+                aw.tick_params(axis="y", colors="C2", labelsize=7)
+                if j == nu - 1:
+                    aw.set_ylabel("|w|", color="C2")
                 am.set_title(f"{outputs[i]} <- {inputs[j]}", fontsize=9)
                 ap.semilogx(w, np.degrees(np.unwrap(np.angle(self.response[:, i, j]))), "k-", lw=2, alpha=0.5)
                 ap.semilogx(w, np.degrees(np.unwrap(np.angle(self.fitted[:, i, j]))), "C1--")
-                ap.set_ylabel("phase [deg]")
-                am.set_ylabel("|G|")
+                if j == 0:
+                    ap.set_ylabel("phase [deg]")
+                if j == 0:
+                    am.set_ylabel("|G|")
                 if i == ny - 1:
                     ap.set_xlabel("omega [rad/s]")
                 if i == 0 and j == 0:
-                    am.legend(fontsize=8, loc="lower left")
+                    lines = am.get_lines() + aw.get_lines()
+                    am.legend(lines, [ln.get_label() for ln in lines], fontsize=8, loc="lower left")
         return ax
 
 
@@ -919,6 +927,11 @@ def _d2c_zoh(model) -> control.StateSpace:
     return control.ss(L[:n, :n], L[:n, n:], C, D, inputs=list(ss.input_labels), outputs=list(ss.output_labels))
 
 
+def _reduced_name(model) -> str | None:
+    base = str(getattr(model, "name", "") or "").replace("$converted", "")
+    return f"{base}_reduced" if base and not base.startswith("sys[") else None
+
+
 def reduce_model(model, orders, *, weight="paper", omega=None, d2c="auto", num_orders=None,
                  common_denominator=False, stable=True, fixed_zeros=None, max_order=8, tol=1e-3,
                  refine=True) -> ReductionResult:
@@ -1000,6 +1013,6 @@ def reduce_model(model, orders, *, weight="paper", omega=None, d2c="auto", num_o
                                  common_denominator=common_denominator, stable=stable, fixed_zeros=fixed_zeros,
                                  max_order=max_order, tol=tol, refine=refine, inputs=list(model.input_labels),
                                  outputs=list(model.output_labels),
-                                 name=(f"{model.name}_reduced" if getattr(model, "name", None) else None))
+                                 name=_reduced_name(model))
     return ReductionResult(**{f: getattr(fit, f) for f in fit.__dataclass_fields__}, original=model,
                            original_order=total, d2c=used)
