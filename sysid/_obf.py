@@ -346,6 +346,9 @@ class _Problem:
             rows.setdefault(row, []).append(i)
         self.out_groups = [(idx, np.array(row, int)) for row, idx in rows.items()]
         self.bounds = np.cumsum([0] + [len(u) for u in self.us])
+        # row selector of the cost: a slice (a view, no copies) when every row counts
+        self.sel = slice(None) if bool(np.all(self.keep)) else np.flatnonzero(self.keep)
+        self.Ysel = self.Y[self.sel]
 
     @property
     def n_inputs(self):
@@ -398,12 +401,12 @@ def _ls(prob: _Problem, sections_per_input, *, method: str = "qr") -> _Fit:
     theta = np.zeros((n_y, ncol))
     resid = np.zeros_like(prob.Y)
     Rs, Phis = [], []
-    keep = prob.keep
+    keep = prob.sel
     used = "qr"
     for idx, row in prob.out_groups:
         Phi = _design(prob, base, row)
         Pk = Phi[keep]
-        Yk = prob.Y[keep][:, idx]
+        Yk = prob.Ysel[:, idx]
         R = None
         if method == "gram":
             G = Pk.T @ Pk
@@ -449,19 +452,19 @@ def _vp_residual(prob: _Problem, layout, alpha, weights, *, jacobian: bool):
     """Weighted output-error residual of the projected (separable) problem and, optionally, its Kaufman Jacobian."""
     secs = _layout_sections(layout, alpha)
     fit = _ls(prob, secs, method="gram")
-    keep = prob.keep
+    keep = prob.sel
     r = (fit.resid[keep] * weights).T.ravel()
     if not jacobian:
         return r, None, fit, secs
     n_y = prob.n_outputs
-    nk = int(keep.sum())
+    nk = int(prob.keep.sum())
     n_par = len(alpha)
     J = np.zeros((n_y, nk, n_par))
     col0 = np.cumsum([0] + [sum(s.order for s in ss) for ss in secs])
     bounds = list(zip(prob.bounds[:-1], prob.bounds[1:]))
     for g, (idx, row) in enumerate(prob.out_groups):
         Phi = fit.Phi[g]
-        D = np.zeros((len(prob.Y), n_par, len(idx)))
+        D = np.zeros((n_par, len(prob.Y), len(idx)))
         pk = 0
         for j, kinds in enumerate(layout):
             cols = slice(col0[j], col0[j + 1])
@@ -475,9 +478,9 @@ def _vp_residual(prob: _Problem, layout, alpha, weights, *, jacobian: bool):
                     for m in range(1, kind + 1):
                         for q in range(kind):
                             if grad[m - 1, q] != 0.0:
-                                D[a + m:b, pk + q] -= grad[m - 1, q] * v[:b - a - m]
+                                D[pk + q, a + m:b] -= grad[m - 1, q] * v[:b - a - m]
                 pk += kind
-        Dk = D[keep].reshape(nk, n_par * len(idx))
+        Dk = D[:, keep].transpose(1, 0, 2).reshape(nk, n_par * len(idx))
         Dk = fit.project_out(g, keep, Dk).reshape(nk, n_par, len(idx))
         J[idx] = -(Dk * weights[idx]).transpose(2, 0, 1)
     return r, J.reshape(n_y * nk, len(alpha)), fit, secs
@@ -683,6 +686,21 @@ def _grow_poles(prob: _Problem, weights, *, n_max, fixed_orders=None, min_rate, 
     return stages
 
 
+def _subproblem(prob: _Problem, n_rows: int) -> _Problem:
+    """The leading *n_rows* samples of the stacked experiments as a problem of its own."""
+    us, pos = [], 0
+    for u in prob.us:
+        take = min(len(u), n_rows - pos)
+        if take <= 0:
+            break
+        us.append(u[:take])
+        pos += take
+    nuis = prob.nuisance[:pos]
+    if nuis.shape[1]:
+        nuis = nuis[:, np.any(nuis != 0, axis=0)]
+    return _Problem(us, prob.Y[:pos], prob.delays, nuis, prob.keep[:pos])
+
+
 def _best_new_pole(prob: _Problem, layout, alpha, weights, cand, rates):
     """(input, rate) of the real pole whose basis function, appended to the cascade of that input, lowers the
     weighted projected cost most.  Appending a pole keeps the existing basis functions (Takenaka-Malmquist
@@ -690,7 +708,7 @@ def _best_new_pole(prob: _Problem, layout, alpha, weights, cand, rates):
     new column projected on the orthogonal complement of the current regressors."""
     secs = _layout_sections(layout, alpha)
     fit = _ls(prob, secs, method="gram")
-    keep = prob.keep
+    keep = prob.sel
     best = (-np.inf, cand[0], rates[0])
     for j in cand:
         ends = [_channel_regressors(u[:, j], secs[j], allpass_out=True)[1] for u in prob.us]
@@ -860,9 +878,37 @@ def _model_ss(poles_per_input, theta_model, delays, dt, inputs, outputs, n_repea
                       states=names)
 
 
+def _prepare(exps, delays, transient):
+    """Check the experiments and arrange the estimation problem (delays, nuisance columns, rows in the cost)."""
+    ref = exps[0]
+    n_y, n_u = ref.n_outputs, ref.n_inputs
+    D = _parse_delays(delays, n_y, n_u)
+    us = [np.array(e.u, dtype=float) for e in exps]
+    Y = np.vstack([np.array(e.y, dtype=float) for e in exps])
+    U = np.vstack(us)
+    for j in range(n_u):
+        if not np.any(U[:, j] != U[0, j]) or np.ptp(U[:, j]) <= 1e-12 * max(np.max(np.abs(U[:, j])), 1e-300):
+            raise DataError(f"input {ref.inputs[j]!r} is not excited (constant {U[0, j]:g} over all "
+                            f"{len(U)} samples); remove it (data.select) or give data with excitation")
+    nuis, keep, tinfo = _nuisance_columns(exps, transient)
+    return _Problem(us, Y, D, nuis, keep), D, tinfo
+
+
+def _initial_weights(prob: _Problem) -> np.ndarray:
+    """Output weights of the pole search: inverse residual standard deviation of a first output-error fit with
+    real poles spread over the record's time scales (so that outputs of different size count alike)."""
+    n_keep = int(prob.keep.sum())
+    n_u = prob.n_inputs
+    n_dense = min(12, max(1, (n_keep - 1 - prob.nuisance.shape[1]) // (2 * n_u)))
+    dense = [_sections(_canonical_poles(_dense_poles(n_keep, n_dense)))] * n_u
+    f0 = _ls(prob, dense)
+    sd = np.sqrt(np.sum(f0.resid[prob.sel] ** 2, axis=0) / max(n_keep - 1, 1))
+    return 1.0 / np.maximum(sd, 1e-300 + 1e-12 * np.abs(prob.Y).max(axis=0))
+
+
 def estimate_obf(data, *, poles=None, n_poles=None, n_repeat: int = 1, delays=None, domain: str = "z",
-                 criterion: str = "bic", n_poles_max: int | None = None, transient="auto",
-                 max_iter: int = 50) -> "OBFResult":
+                 criterion: str = "aic", n_poles_max: int | None = None, transient="auto",
+                 max_iter: int = 50, search_samples: int = 4000) -> "OBFResult":
     """Estimate a MIMO output-error model with generalised orthonormal basis functions (GOBF).
 
     For output ``i`` the model is ``y_i(t) = sum_j L_ij^T V_j(q) u_j(t - d_ij) + e_i(t)`` with ``V_j`` the
@@ -889,9 +935,10 @@ def estimate_obf(data, *, poles=None, n_poles=None, n_repeat: int = 1, delays=No
         contains them (shift-register states).
     domain : {"z", "s"}
         Whether given *poles* are discrete or continuous-time (rad/s).
-    criterion : {"bic", "aic", "foe", "fpe"}
+    criterion : {"aic", "bic", "foe", "fpe"}
         Automatic order: information criterion on the weighted output-error cost over the stage-wise pole search
-        (d counts the coefficients and one parameter per pole).
+        (d counts the coefficients and one parameter per pole).  Default ``"aic"``: on the benchmark plant it
+        under-models less often than BIC, and under-modelling costs more accuracy than one spare pole.
     n_poles_max : int, optional
         Automatic order: largest number of poles per input tried (default ``min(10, ...)`` limited by the data).
     transient : {"auto", "none"} or int
@@ -899,6 +946,10 @@ def estimate_obf(data, *, poles=None, n_poles=None, n_repeat: int = 1, delays=No
         dropped from the cost at the start of each experiment.
     max_iter : int
         Iterations of the final pole refinement.
+    search_samples : int
+        Automatic poles on long records: the stage-wise search runs on the leading *search_samples* samples; the
+        poles it picks are then refined on all the data, and further poles are added (on all the data) while the
+        criterion improves.  Default 4000.
 
     Returns
     -------
@@ -931,21 +982,14 @@ def estimate_obf(data, *, poles=None, n_poles=None, n_repeat: int = 1, delays=No
     check_choice("criterion", criterion, {"bic", "aic", "foe", "fpe"})
     n_repeat = check_int("n_repeat", n_repeat, minimum=1)
     max_iter = check_int("max_iter", max_iter, minimum=0)
+    search_samples = check_int("search_samples", search_samples, minimum=10)
     ref = exps[0]
     n_y, n_u, dt = ref.n_outputs, ref.n_inputs, ref.dt
-    D = _parse_delays(delays, n_y, n_u)
-    us = [np.array(e.u, dtype=float) for e in exps]
-    Y = np.vstack([np.array(e.y, dtype=float) for e in exps])
-    U = np.vstack(us)
-    spread = np.max(np.abs(U - U.mean(axis=0)), axis=0)
-    scale_u = np.maximum(np.max(np.abs(U), axis=0), 1e-300)
-    for j in range(n_u):
-        if not spread[j] > 1e-12 * scale_u[j] or not np.any(U[:, j] != U[0, j]):
-            raise DataError(f"input {ref.inputs[j]!r} is not excited (constant {U[0, j]:g} over all "
-                            f"{len(U)} samples); remove it (data.select) or give data with excitation")
-    nuis, keep, tinfo = _nuisance_columns(exps, transient)
-    prob = _Problem(us, Y, D, nuis, keep)
+    prob, D, tinfo = _prepare(exps, delays, transient)
+    nuis, keep = prob.nuisance, prob.keep
     n_keep = int(keep.sum())
+    Y = prob.Y
+    us = prob.us
 
     auto = poles is None
     if not auto and n_poles is not None:
@@ -978,25 +1022,49 @@ def estimate_obf(data, *, poles=None, n_poles=None, n_repeat: int = 1, delays=No
             raise DataError(f"too few samples: {n_keep} samples in the cost cannot fit even one pole per input "
                             f"({need(n_u)} parameters per output)")
         min_rate = 0.2 / max(len(u) for u in us)
-        dense = [_sections(_canonical_poles(_dense_poles(n_keep, min(12, max(1, (n_keep - 1 - nuis.shape[1])
-                                                                            // (2 * n_u))))))] * n_u
-        f0 = _ls(prob, dense)
-        sd = np.sqrt(np.sum(f0.resid[keep] ** 2, axis=0) / max(n_keep - 1, 1))
-        weights = 1.0 / np.maximum(sd, 1e-300 + 1e-12 * np.abs(Y).max(axis=0))
-        stages = _grow_poles(prob, weights, n_max=[n_max] * n_u, fixed_orders=fixed_orders, min_rate=min_rate,
+        weights = _initial_weights(prob)
+        # stage-wise search on the leading part of long records, then refinement (and, if it pays, more
+        # poles) on all the data
+        sub = prob if n_keep <= 1.25 * search_samples else _subproblem(prob, search_samples)
+        stages = _grow_poles(sub, weights, n_max=[n_max] * n_u, fixed_orders=fixed_orders, min_rate=min_rate,
                              criterion=criterion)
-        crits = [_criterion_value(prob, s, weights, criterion) for s in stages]
+        crits = [_criterion_value(sub, s, weights, criterion) for s in stages]
         pick = len(stages) - 1 if fixed_orders is not None else int(np.argmin(crits))
         st = stages[pick]
-        alpha, fit, secs, info = _refine_poles(prob, st["layout"], st["alpha"], weights, max_iter=max_iter,
+        layout = st["layout"]
+        alpha, fit, secs, info = _refine_poles(prob, layout, st["alpha"], weights, max_iter=max_iter,
                                                tol=1e-9, min_rate=min_rate)
+        n_iter_total = int(info["n_iter"] + sum(s["n_iter"] for s in stages))
+        extended = []
+        if sub is not prob and fixed_orders is None:
+            cur = dict(layout=layout, alpha=alpha, cost=info["cost"][-1])
+            crit_cur = _criterion_value(prob, cur, weights, criterion)
+            while True:
+                orders = [sum(k) for k in cur["layout"]]
+                cand = [j for j in range(n_u) if orders[j] < n_max]
+                if not cand:
+                    break
+                j, c = _best_new_pole(prob, cur["layout"], cur["alpha"], weights, cand,
+                                      np.geomspace(max(min_rate * 1.5, 1e-6), 2.0, 9))
+                lay2, al2 = _add_pole(cur["layout"], cur["alpha"], j, c)
+                al2, fit2, secs2, info2 = _refine_poles(prob, lay2, al2, weights, max_iter=max_iter, tol=1e-9,
+                                                        min_rate=min_rate)
+                n_iter_total += int(info2["n_iter"])
+                new = dict(layout=lay2, alpha=al2, cost=info2["cost"][-1])
+                crit_new = _criterion_value(prob, new, weights, criterion)
+                extended.append(dict(orders=[sum(k) for k in lay2], cost=new["cost"], criterion=crit_new,
+                                     n_iter=int(info2["n_iter"]), accepted=bool(crit_new < crit_cur)))
+                if crit_new >= crit_cur:
+                    break
+                cur, crit_cur, info = new, crit_new, info2
+                layout, alpha, fit, secs = lay2, al2, fit2, secs2
         poles_in = [_poles_from_groups(k, alpha[a:b]) for k, a, b in
-                    zip(st["layout"], np.cumsum([0] + [sum(k) for k in st["layout"]])[:-1],
-                        np.cumsum([sum(k) for k in st["layout"]]))]
+                    zip(layout, np.cumsum([0] + [sum(k) for k in layout])[:-1],
+                        np.cumsum([sum(k) for k in layout]))]
         search_info = dict(
             stages=[dict(orders=[sum(k) for k in s["layout"]], cost=s["cost"], criterion=c, n_iter=s["n_iter"])
                     for s, c in zip(stages, crits)],
-            picked=pick, n_iter=int(info["n_iter"] + sum(s["n_iter"] for s in stages)),
+            picked=pick, n_iter=n_iter_total, search_samples=int(sub.keep.sum()), extension=extended,
             final_iterations=int(info["n_iter"]), status=info["status"], criterion=criterion)
     else:
         poles_in = _parse_poles(poles, n_u, dt, domain)
