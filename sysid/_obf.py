@@ -908,7 +908,8 @@ def _initial_weights(prob: _Problem) -> np.ndarray:
 
 def estimate_obf(data, *, poles=None, n_poles=None, n_repeat: int = 1, delays=None, domain: str = "z",
                  criterion: str = "aic", n_poles_max: int | None = None, transient="auto",
-                 max_iter: int = 50, search_samples: int = 4000) -> "OBFResult":
+                 max_iter: int = 50, search_samples: int = 4000,
+                 max_time_constant: float | None = None) -> "OBFResult":
     """Estimate a MIMO output-error model with generalised orthonormal basis functions (GOBF).
 
     For output ``i`` the model is ``y_i(t) = sum_j L_ij^T V_j(q) u_j(t - d_ij) + e_i(t)`` with ``V_j`` the
@@ -946,6 +947,10 @@ def estimate_obf(data, *, poles=None, n_poles=None, n_repeat: int = 1, delays=No
         dropped from the cost at the start of each experiment.
     max_iter : int
         Iterations of the final pole refinement.
+    max_time_constant : float, optional
+        Automatic poles: the slowest time constant [s] the search may use.  Default: a third of the longest
+        experiment (a mode that does not settle within the record cannot be told from drift, and poles pushed
+        towards z = 1 make the low-frequency gain arbitrary: method note section 3).
     search_samples : int
         Automatic poles on long records: the stage-wise search runs on the leading *search_samples* samples; the
         poles it picks are then refined on all the data, and further poles are added (on all the data) while the
@@ -964,8 +969,7 @@ def estimate_obf(data, *, poles=None, n_poles=None, n_repeat: int = 1, delays=No
     because appending a pole to a Takenaka-Malmquist cascade keeps the existing functions), and after each
     addition refines all poles by Levenberg-Marquardt on the variable-projection cost (Golub and Pereyra 1973;
     Kaufman's Jacobian).  Real poles of an input are grouped in pairs that may become complex.  The stage with the
-    best criterion is refined to convergence.  Poles are kept slower than z = exp(-0.2 / N) cannot go: the search
-    refuses poles whose time constant exceeds five record lengths.
+    best criterion is refined to convergence.  The search refuses poles slower than *max_time_constant*.
 
     The covariance of the coefficients is ``sigma_i^2 (R^T R)^{-1}`` from the QR factor of the regressors
     (applied by triangular solves), conditional on the poles and assuming white output noise.
@@ -1021,7 +1025,12 @@ def estimate_obf(data, *, poles=None, n_poles=None, n_repeat: int = 1, delays=No
         if need(n_u) >= n_keep:
             raise DataError(f"too few samples: {n_keep} samples in the cost cannot fit even one pole per input "
                             f"({need(n_u)} parameters per output)")
-        min_rate = 0.2 / max(len(u) for u in us)
+        n_long = max(len(u) for u in us)
+        if max_time_constant is None:
+            min_rate = 3.0 / n_long
+        else:
+            from ._util import check_positive
+            min_rate = dt / check_positive("max_time_constant", max_time_constant)
         weights = _initial_weights(prob)
         # stage-wise search on the leading part of long records, then refinement (and, if it pays, more
         # poles) on all the data
