@@ -105,7 +105,8 @@ def _history_delays(history: list[dict], inputs: list[str], outputs: list[str], 
 
     A shift advances an output by ``d`` samples (``y_i(t) -> y_i(t + d)``) or delays an input; both remove ``d``
     samples of dead time from every transfer to that output or from that input.  Accepted step layouts
-    (``"step": "shift"``): ``"delays_samples"`` with ``"dt"`` (as written by :func:`sysid.shift`), ``"io_delays"`` (an (n_y, n_u) matrix), ``"output_delays"`` / ``"input_delays"``
+    (``"step": "shift"``): ``"delays_samples"`` with ``"dt"`` (as written by :func:`sysid.shift`), ``"io_delays"``
+    (an (n_y, n_u) matrix), ``"output_delays"`` / ``"input_delays"``
     (per-channel vectors or ``{name: d}``), or ``"delays"`` (a per-output vector / mapping).  Values are in samples
     unless the step says ``"unit": "s"``; the step's own ``"dt"`` (else the model's) converts them to seconds.
     """
@@ -165,6 +166,21 @@ def _history_delays(history: list[dict], inputs: list[str], outputs: list[str], 
             else:
                 total += factor * vec(d, outputs, "output")[:, None]
     return total
+
+
+def _physical_units(given, from_result, history: list[dict], kind: str):
+    """Units of the physical channels: *given* if any; else those recorded by the first ``scale`` step (the
+    units before scaling, keys ``input_units``/``output_units``); else the result's own units when no scaling
+    happened; else unknown (``""``), because the result's units are then those of the scaled signals."""
+    if given is not None:
+        return given
+    scales = [h for h in history if h.get("step") == "scale"]
+    if not scales:
+        return from_result
+    recorded = scales[0].get(f"{kind}_units")
+    if recorded is not None:
+        return recorded
+    return None
 
 
 def _finite_matrix(doc: dict, key: str, shape: tuple[int, int], path) -> np.ndarray:
@@ -276,7 +292,9 @@ def save_model(path, result_or_model, *, history=None, input_units=None, output_
         Preprocessing history of the data a *bare* model acts on (``IOData.history``); default: none (the model
         is already in physical units).  For a result it is taken from ``result.history``.
     input_units, output_units : sequence of str, optional
-        Units of the physical channels (a bare model; a result brings its own).
+        Units of the physical channels.  Default for a result: the units recorded by the history's first
+        ``scale`` step (units before scaling), else the result's own units if the data were not scaled, else
+        unknown (``""``): the units of scaled signals are not physical units.
     io_delay : float or array_like, optional
         Dead times [s] (scalar, per input, or (n_outputs, n_inputs)) that are *not* inside the model.  Default: the
         delays applied to the data by ``shift`` steps of the history (plus ``result.io_delay`` if the result has
@@ -307,16 +325,16 @@ def save_model(path, result_or_model, *, history=None, input_units=None, output_
 
     model, result = _model_of(result_or_model)
     if result is not None:
-        for arg, val in (("history", history), ("input_units", input_units), ("output_units", output_units)):
-            if val is not None:
-                raise TypeError(f"{arg} is taken from the estimation result; pass it only with a bare model")
+        if history is not None:
+            raise TypeError("history is taken from the estimation result; pass it only with a bare model")
         history = list(getattr(result, "history", None) or [])
-        input_units = getattr(result, "input_units", None)
-        output_units = getattr(result, "output_units", None)
     history = [] if history is None else list(history)
     for k, h in enumerate(history):
         if not isinstance(h, dict) or "step" not in h:
             raise TypeError(f"history[{k}] must be a dict with a 'step' key, got {describe(h)}")
+    if result is not None:
+        input_units = _physical_units(input_units, getattr(result, "input_units", None), history, "input")
+        output_units = _physical_units(output_units, getattr(result, "output_units", None), history, "output")
     if meta is not None and not isinstance(meta, dict):
         raise TypeError(f"meta must be a dict, got {type(meta).__name__}")
 
@@ -366,10 +384,14 @@ def save_model(path, result_or_model, *, history=None, input_units=None, output_
                     "convention": "ys = L (y - y_offset), us = R^-1 (u - u_offset); scaled model Gs = L G R"},
         "io_delay": delay,
         "io_delay_samples": delay_samples,
-        "delay_note": "dead times removed from the data by a shift before fitting; not inside A, B, C, D",
+        "delay_note": "io_delay: dead times removed from the data by a shift before fitting; not inside A, B, C, D",
         "meta": meta if meta is not None else {},
         "created_by": f"sysid {__version__}",
     }
+    internal = getattr(result, "delays", None) if result is not None else None
+    if internal is not None and np.size(internal) == n_y * n_u:
+        # dead times the estimator built into the model (shift-register states): part of A, B, C, D already
+        doc["internal_delay_samples"] = np.asarray(internal, dtype=float).reshape(n_y, n_u)
     if isinstance(model, control.TransferFunction):
         diag = np.allclose(L, np.diag(np.diag(L))) and np.allclose(R, np.diag(np.diag(R)))
         if diag:
