@@ -579,18 +579,18 @@ def _balanced_truncation(A, B, C, order: int | None = None):
     return Tl @ A @ Tr, Tl @ B, C @ Tr, hsv
 
 
-def _dense_poles(n_samples: int, n: int = 12) -> np.ndarray:
+def _dense_poles(n_samples: int, n: int = 12, c_min: float | None = None) -> np.ndarray:
     """Real poles spread geometrically over the time scales a record of *n_samples* can resolve:
-    rates c = -log(xi) (per sample) from 2 / n_samples (slow) to 1.5 (fast)."""
-    c_min = min(2.0 / max(n_samples, 10), 0.05)
+    rates c = -log(xi) (per sample) from 2 / n_samples (slow; or *c_min*) to 1.5 (fast)."""
+    c_min = min(2.0 / max(n_samples, 10) if c_min is None else c_min, 0.05)
     return np.exp(-np.geomspace(c_min, 1.5, n))
 
 
-def _truncated_poles(fit: _Fit, secs, weights, orders):
+def _truncated_poles(fit: _Fit, secs, weights, orders, col_offset: int = 0):
     """Per input channel: poles of the square-root balanced truncation of the SIMO column model to ``orders[j]``,
     output-weighted by *weights*.  Returns list of pole arrays and the HSVs."""
     out, hsvs = [], []
-    k = 0
+    k = col_offset
     for j, ss in enumerate(secs):
         A, B, _, _ = _cascade_ss(ss)
         n = A.shape[0]
@@ -667,11 +667,8 @@ def _grow_poles(prob: _Problem, weights, *, n_max, fixed_orders=None, min_rate, 
         cand = [j for j in range(n_u) if orders[j] < (n_max[j] if target is None else target[j])]
         if not cand:
             break
-        j, c = _best_new_pole(prob, layout, alpha, weights, cand, rates)
-        best = (None,) + _add_pole(layout, alpha, j, c)
-        layout, alpha = best[1], best[2]
-        alpha, fit, secs, info = _refine_poles(prob, layout, alpha, weights, max_iter=max_iter, tol=1e-6,
-                                               min_rate=min_rate)
+        layout, alpha, fit, secs, info = _add_and_refine(prob, layout, alpha, weights, cand, rates,
+                                                         min_rate=min_rate, max_iter=max_iter)
         stages.append(dict(layout=layout, alpha=alpha, cost=info["cost"][-1], n_iter=info["n_iter"]))
         if target is None:
             crit = _criterion_value(prob, stages[-1], weights, criterion)
@@ -701,7 +698,7 @@ def _subproblem(prob: _Problem, n_rows: int) -> _Problem:
     return _Problem(us, prob.Y[:pos], prob.delays, nuis, prob.keep[:pos])
 
 
-def _best_new_pole(prob: _Problem, layout, alpha, weights, cand, rates):
+def _best_new_pole(prob: _Problem, layout, alpha, weights, cand, rates, *, top: int = 1):
     """(input, rate) of the real pole whose basis function, appended to the cascade of that input, lowers the
     weighted projected cost most.  Appending a pole keeps the existing basis functions (Takenaka-Malmquist
     cascade), so each candidate is a rank-one update: decrease = sum_i w_i^2 (r_i^T phi)^2 / |phi|^2 with phi the
@@ -710,6 +707,7 @@ def _best_new_pole(prob: _Problem, layout, alpha, weights, cand, rates):
     fit = _ls(prob, secs, method="gram")
     keep = prob.sel
     best = (-np.inf, cand[0], rates[0])
+    scored = []
     for j in cand:
         ends = [_channel_regressors(u[:, j], secs[j], allpass_out=True)[1] for u in prob.us]
         cols = []
@@ -729,7 +727,63 @@ def _best_new_pole(prob: _Problem, layout, alpha, weights, cand, rates):
         k = int(np.argmax(gain))
         if gain[k] > best[0]:
             best = (gain[k], j, rates[k])
+        scored += [(float(gv), j, float(c)) for gv, c in zip(gain, rates)]
+    if top > 1:
+        scored.sort(key=lambda t: -t[0])
+        return [(j, c) for _, j, c in scored[:top]]
     return best[1], best[2]
+
+
+def _add_and_refine(prob: _Problem, layout, alpha, weights, cand, rates, *, min_rate, max_iter, n_start=3,
+                    tol=1e-6):
+    """Add one pole (to one of the inputs in *cand*) and refine all poles, from several starts: the *n_start*
+    best (input, rate) candidates of the rank-one screening, each either merged with a first-order group of that
+    input (so that the pair may turn complex) or as a group of its own; the start with the lowest cost after a
+    few iterations is refined further.  Guards against the local minima of a single greedy start."""
+    starts = []
+    for j, c in _best_new_pole(prob, layout, alpha, weights, cand, rates, top=n_start):
+        starts.append(_add_pole(layout, alpha, j, c))
+        if 1 in layout[j]:
+            lay = [list(k) for k in layout]
+            pos = np.cumsum([0] + [sum(k) for k in layout])
+            lay[j] = lay[j] + [1]
+            al = np.concatenate([alpha[:pos[j + 1]], [np.log(c)], alpha[pos[j + 1]:]])
+            starts.append((lay, al))
+    # one more start per candidate input: balanced truncation (to one more pole) of that input's column in a fit
+    # whose basis is its current poles followed by a dense set of real poles
+    secs = _layout_sections(layout, alpha)
+    n_keep = int(prob.keep.sum())
+    pos = np.cumsum([0] + [sum(k) for k in layout])
+    for j in cand:
+        cur = _poles_from_groups(layout[j], alpha[pos[j]:pos[j + 1]]) if layout[j] else np.zeros(0, complex)
+        secs_j = list(secs)
+        secs_j[j] = _sections(np.concatenate([cur, _dense_poles(n_keep, 10, c_min=1.5 * min_rate)]))
+        try:
+            fit_d = _ls(prob, secs_j, method="gram")
+            Pj, _ = _truncated_poles(fit_d, [secs_j[j]], weights, [len(cur) + 1], col_offset=int(sum(
+                sum(s_.order for s_ in ss) for ss in secs_j[:j])))
+            pj = Pj[0]
+            mag = np.abs(pj)
+            slow = -np.log(np.maximum(mag, 1e-300)) < 1.5 * min_rate
+            pj = np.where(slow, pj / np.maximum(mag, 1e-300) * np.exp(-1.5 * min_rate), pj)
+            kinds, al_j = _groups_from_poles(pj)
+            if _slowest_rate([kinds], al_j) >= min_rate:
+                lay = [list(k) for k in layout]
+                lay[j] = kinds
+                starts.append((lay, np.concatenate([alpha[:pos[j]], al_j, alpha[pos[j + 1]:]])))
+        except (np.linalg.LinAlgError, ValueError):
+            pass
+    best = None
+    n_iter = 0
+    for lay, al in starts:
+        a2, _, _, info = _refine_poles(prob, lay, al, weights, max_iter=3, tol=tol, min_rate=min_rate)
+        n_iter += info["n_iter"]
+        if best is None or info["cost"][-1] < best[0]:
+            best = (info["cost"][-1], lay, a2)
+    alpha2, fit, secs, info = _refine_poles(prob, best[1], best[2], weights, max_iter=max_iter, tol=tol,
+                                            min_rate=min_rate)
+    info = dict(info, n_iter=info["n_iter"] + n_iter)
+    return best[1], alpha2, fit, secs, info
 
 
 def _n_model_params(prob: _Problem, layout) -> int:

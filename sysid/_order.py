@@ -1,0 +1,274 @@
+"""Order selection for GOBF models: Zhu's Final Output Error (FOE) beside the classical criteria.
+
+"Order" here is the number of basis poles per input channel of the GOBF model of :func:`sysid.estimate_obf` (the
+same number for every input; the basis is repeated ``n_repeat`` times on top).  The scan is nested: the poles of
+order ``n + 1`` start from those of order ``n`` plus one new real pole per input (the one whose basis function,
+appended to that input's Takenaka-Malmquist cascade, lowers the output error most: a rank-one update), refined by
+variable projection.  Regressors and the previous order's poles are reused, so a scan over ten orders costs about
+as much as one automatic fit (``scripts/bench/order.py`` measures it).
+
+Criteria (per output ``i``, ``N`` samples in the cost, ``V_i`` the mean squared output error on the estimation
+data, ``var_i`` the variance of output ``i``):
+
+* ``d_i``, the parameter count of output ``i``: its ``n_inputs * order * n_repeat`` coefficients, plus the
+  nuisance coefficients of a recorded prefilter transient, plus its share ``n_inputs * order / n_outputs`` of the
+  pole parameters (the poles are shared by all outputs).  The ``n_params`` column is ``sum_i d_i``.
+* ``foe`` (Zhu 2001; method note section 4): ``sum_i (1 + d_i/N)/(1 - d_i/N) V_i / var_i``, the FPE penalty on
+  the output (simulation) error.  For the GOBF model, an output-error structure, the prediction error equals the
+  simulation error, so ``fpe`` (Akaike 1970; Ljung 1999, eq. 16.33) has the same value; both columns are given.
+* ``aic = sum_i N log V_i + 2 d_i``; ``aicc = aic + sum_i 2 d_i (d_i + 1) / (N - d_i - 1)``;
+  ``bic = sum_i N log V_i + d_i log N``; ``mdl = sum_i V_i / var_i (1 + d_i log N / N)`` (Rissanen).
+* ``loss = sum_i V_i / var_i``; ``validation_loss`` the same with the simulation error on validation data (zero
+  initial state) when given.
+
+Outputs are normalised by their variances so that outputs in different units weigh alike (the method note takes
+FOE "on scaled data").
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from ._data import IOData, as_experiments
+from ._errors import DataError
+from ._lti import simulate
+from ._obf import (OBFResult, _add_and_refine, _add_pole, _final_fit, _initial_weights, _poles_from_groups,
+                   _prepare, _refine_poles, _vp_residual)
+from ._util import check_choice, check_int, check_positive, describe
+
+__all__ = ["select_order", "OrderSelection"]
+
+_CRITERIA = ("foe", "fpe", "aic", "aicc", "bic", "mdl", "validation")
+
+
+@dataclass(frozen=True, eq=False)
+class OrderSelection:
+    """Result of :func:`select_order`.
+
+    Attributes
+    ----------
+    table : pandas.DataFrame
+        One row per order: ``order, n_params, loss, foe, fpe, aic, aicc, bic, mdl`` (and ``validation_loss``),
+        plus per-output ``foe[<output>]`` and ``loss[<output>]`` columns.
+    criterion : str
+        The criterion that picked :attr:`best_order`.
+    best_order : int
+        Order minimising the criterion summed over outputs.
+    best_order_per_output : dict
+        ``{output: order}`` minimising that output's own criterion (orders may differ between outputs; with
+        ``criterion="validation"`` each output's validation loss).
+    results : dict
+        ``{order: OBFResult}`` for every order scanned.
+    """
+
+    table: pd.DataFrame
+    criterion: str
+    best_order: int
+    best_order_per_output: dict
+    results: dict
+    outputs: list
+
+    @property
+    def result(self) -> OBFResult:
+        """The estimation result at :attr:`best_order`."""
+        return self.results[self.best_order]
+
+    @property
+    def model(self):
+        """The model (python-control ``StateSpace``) at :attr:`best_order`."""
+        return self.result.model
+
+    def to_dataframe(self) -> pd.DataFrame:
+        return self.table.copy()
+
+    def summary(self) -> str:
+        cols = [c for c in ("order", "n_params", "loss", "foe", "aic", "bic", "mdl", "validation_loss")
+                if c in self.table.columns]
+        lines = [f"GOBF order selection ({self.criterion}); order = basis poles per input channel",
+                 self.table[cols].to_string(index=False, float_format=lambda v: f"{v:.5g}"),
+                 f"best order: {self.best_order}; per output: {self.best_order_per_output}"]
+        return "\n".join(lines)
+
+    def __str__(self) -> str:
+        return self.summary()
+
+    def plot(self, ax=None):
+        """Criteria (each divided by its value at the first order, log scale for the losses) versus order;
+        returns the axis."""
+        import matplotlib.pyplot as plt
+
+        if ax is None:
+            _, ax = plt.subplots(figsize=(6, 3.5))
+        t = self.table
+        for col in ("loss", "foe", "mdl", "validation_loss"):
+            if col in t.columns:
+                ax.semilogy(t["order"], t[col], marker="o", lw=1.2, label=col)
+        ax.axvline(self.best_order, color="0.5", ls="--", lw=0.8, label=f"best ({self.criterion})")
+        ax.set_xlabel("order (basis poles per input)")
+        ax.set_ylabel("normalised loss / criterion")
+        ax.legend(fontsize=8)
+        return ax
+
+
+def _validation_loss(result: OBFResult, val: list[IOData]) -> np.ndarray:
+    """Per output: mean squared simulation error on the validation experiments divided by the output variance."""
+    err = np.zeros(len(result.outputs))
+    var = np.zeros(len(result.outputs))
+    n = 0
+    for e in val:
+        ysim = simulate(result.model, e.u)
+        err += np.sum((e.y - ysim) ** 2, axis=0)
+        var += np.sum((e.y - e.y.mean(axis=0)) ** 2, axis=0)
+        n += e.n_samples
+    return err / np.maximum(var, 1e-300)
+
+
+def select_order(data, orders=range(1, 11), *, criterion: str = "foe", validation=None, delays=None,
+                 n_repeat: int = 1, transient="auto", max_iter: int = 15,
+                 max_time_constant: float | None = None) -> OrderSelection:
+    """Scan GOBF model orders and pick one by FOE (Zhu 2001) or a classical criterion.
+
+    Parameters
+    ----------
+    data : IOData or list of IOData
+        Estimation data.
+    orders : iterable of int
+        Orders to scan: numbers of basis poles per input channel (>= 1).  Default 1..10.
+    criterion : {"foe", "fpe", "aic", "aicc", "bic", "mdl", "validation"}
+        What picks :attr:`OrderSelection.best_order`; ``"validation"`` needs *validation* data.
+    validation : IOData or list of IOData, optional
+        Validation data with the same channels and ``dt``; adds the ``validation_loss`` column.
+    delays, n_repeat, transient, max_time_constant
+        As in :func:`sysid.estimate_obf`.
+    max_iter : int
+        Levenberg-Marquardt iterations of the pole refinement at each order.
+
+    Returns
+    -------
+    OrderSelection
+
+    Notes
+    -----
+    See the module documentation for how ``d`` is counted.  Orders whose parameter count reaches the number of
+    samples raise ``ValueError`` (before any fitting).
+
+    References
+    ----------
+    Y. Zhu, *Multivariable System Identification for Process Control*, Pergamon 2001 (FOE); H. Akaike, "Statistical
+    predictor identification", Ann. Inst. Stat. Math. 22:203-217, 1970; L. Ljung, *System Identification*, 2nd
+    ed., 1999, section 16.4.
+    """
+    exps = as_experiments(data)
+    check_choice("criterion", criterion, set(_CRITERIA))
+    n_repeat = check_int("n_repeat", n_repeat, minimum=1)
+    max_iter = check_int("max_iter", max_iter, minimum=0)
+    try:
+        order_list = sorted({check_int("orders", o, minimum=1) for o in orders})
+    except TypeError:
+        raise TypeError(f"orders must be an iterable of integers, got {describe(orders)}") from None
+    if not order_list:
+        raise ValueError("orders must hold at least one order, got an empty range")
+    ref = exps[0]
+    val = None
+    if validation is not None:
+        val = as_experiments(validation, name="validation")
+        v0 = val[0]
+        if v0.inputs != ref.inputs or v0.outputs != ref.outputs:
+            raise ValueError(f"validation data have channels {v0.inputs} -> {v0.outputs}, the estimation data "
+                             f"{ref.inputs} -> {ref.outputs}")
+        if abs(v0.dt - ref.dt) > 1e-9 * ref.dt:
+            raise ValueError(f"validation data have dt = {v0.dt} s, the estimation data dt = {ref.dt} s")
+    if criterion == "validation" and val is None:
+        raise ValueError("criterion='validation' needs validation data")
+    prob, D, tinfo = _prepare(exps, delays, transient)
+    n_y, n_u = ref.n_outputs, ref.n_inputs
+    N = int(prob.keep.sum())
+    n_nuis = prob.nuisance.shape[1]
+    top = order_list[-1]
+    d_top = n_u * top * n_repeat + n_nuis + n_u * top / n_y
+    if d_top >= N:
+        raise ValueError(f"order {top} needs {d_top:.0f} parameters per output but the data hold only {N} samples "
+                         "in the cost; scan lower orders or give more data")
+    if max_time_constant is None:
+        min_rate = 3.0 / max(len(u) for u in prob.us)
+    else:
+        min_rate = ref.dt / check_positive("max_time_constant", max_time_constant)
+    weights = _initial_weights(prob)
+    rates = np.geomspace(max(min_rate * 1.5, 1e-6), 2.0, 9)
+
+    layout = [[] for _ in range(n_u)]
+    alpha = np.zeros(0)
+    poles_at = {}
+    iters_at = {}
+    for n in range(1, top + 1):
+        for j in range(n_u):
+            if n == 1:
+                # the first pole of input j, with provisional poles on the inputs that have none yet
+                best = None
+                for c in rates:
+                    lay, al = _add_pole(layout, alpha, j, c)
+                    lay2, al2 = lay, al
+                    for jj in range(j + 1, n_u):
+                        lay2, al2 = _add_pole(lay2, al2, jj, 0.05)
+                    r, _, _, _ = _vp_residual(prob, lay2, al2, weights, jacobian=False)
+                    if best is None or r @ r < best[0]:
+                        best = (float(r @ r), lay, al)
+                layout, alpha = best[1], best[2]
+            else:
+                layout, alpha, _, _, info = _add_and_refine(prob, layout, alpha, weights, [j], rates,
+                                                            min_rate=min_rate, max_iter=max_iter)
+        if n == 1:
+            alpha, _, _, info = _refine_poles(prob, layout, alpha, weights, max_iter=max_iter, tol=1e-8,
+                                              min_rate=min_rate)
+        if n in order_list:
+            starts = np.cumsum([0] + [sum(k) for k in layout])
+            poles_at[n] = [_poles_from_groups(k, alpha[a:b]) for k, a, b in zip(layout, starts[:-1], starts[1:])]
+            iters_at[n] = int(info["n_iter"])
+
+    rows, results = [], {}
+    var = np.var(prob.Y[prob.sel], axis=0)
+    var = np.maximum(var, 1e-300)
+    for n in order_list:
+        search = dict(stages=[], picked=0, n_iter=iters_at[n], final_iterations=iters_at[n],
+                      status="select_order", criterion=criterion)
+        res = _final_fit(exps, prob, poles_at[n], n_repeat, D, tinfo, weights, search, True)
+        results[n] = res
+        V = np.mean(res.residuals[prob.sel] ** 2, axis=0)
+        d = n_u * n * n_repeat + n_nuis + n_u * n / n_y
+        pen = (1 + d / N) / (1 - d / N)
+        row = {"order": n, "n_params": float(n_y * d), "loss": float(np.sum(V / var)),
+               "foe": float(np.sum(pen * V / var)), "fpe": float(np.sum(pen * V / var)),
+               "aic": float(np.sum(N * np.log(V) + 2 * d)),
+               "aicc": float(np.sum(N * np.log(V) + 2 * d + (2 * d * (d + 1) / (N - d - 1) if N - d - 1 > 0
+                                                             else np.inf))),
+               "bic": float(np.sum(N * np.log(V) + d * np.log(N))),
+               "mdl": float(np.sum(V / var * (1 + d * np.log(N) / N)))}
+        for i, name in enumerate(ref.outputs):
+            row[f"loss[{name}]"] = float(V[i] / var[i])
+            row[f"foe[{name}]"] = float(pen * V[i] / var[i])
+        if val is not None:
+            vl = _validation_loss(res, val)
+            row["validation_loss"] = float(np.sum(vl))
+            for i, name in enumerate(ref.outputs):
+                row[f"validation_loss[{name}]"] = float(vl[i])
+        rows.append(row)
+    table = pd.DataFrame(rows)
+    col = "validation_loss" if criterion == "validation" else criterion
+    best = int(table["order"][int(np.argmin(table[col].to_numpy()))])
+    per_out = {}
+    for i, name in enumerate(ref.outputs):
+        if criterion == "validation":
+            c = table[f"validation_loss[{name}]"]
+        elif criterion in ("foe", "fpe"):
+            c = table[f"foe[{name}]"]
+        else:
+            # the per-output share of the summed criterion
+            d = n_u * table["order"] * n_repeat + n_nuis + n_u * table["order"] / n_y
+            L = np.log(table[f"loss[{name}]"] * var[i])
+            c = {"aic": N * L + 2 * d, "aicc": N * L + 2 * d + 2 * d * (d + 1) / (N - d - 1),
+                 "bic": N * L + d * np.log(N), "mdl": table[f"loss[{name}]"] * (1 + d * np.log(N) / N)}[criterion]
+        per_out[name] = int(table["order"][int(np.argmin(np.asarray(c)))])
+    return OrderSelection(table=table, criterion=criterion, best_order=best, best_order_per_output=per_out,
+                          results=results, outputs=list(ref.outputs))
