@@ -21,5 +21,7 @@ from __future__ import annotations
 
 from ._check import CheckResult, check, nyquist_count
 from ._qparam import QBasis, QParamResult, qparam_design
+from ._pi import PIResult, pi_statespace, reduce_pi
 
-__all__ = ["qparam_design", "QParamResult", "QBasis", "check", "CheckResult", "nyquist_count"]
+__all__ = ["qparam_design", "QParamResult", "QBasis", "reduce_pi", "PIResult", "pi_statespace", "check",
+           "CheckResult", "nyquist_count"]

@@ -199,18 +199,32 @@ def check_time_grid(time_grid) -> tuple[np.ndarray, float]:
     return t, float(h)
 
 
-def step_states(A, B, n_samples: int, h: float) -> np.ndarray:
+def step_states(A, B, n_samples: int, h: float, *, block: int = 64) -> np.ndarray:
     """States ``x(t_n)``, ``t_n = n h``, for unit steps in each input from zero state: ``(n_samples, n, m)``.
 
-    Exact for a step (ZOH of a constant input is exact).
+    Exact for a step (ZOH of a constant input is exact).  The recursion ``x_{n+1} = Phi x_n + Gamma`` is run in
+    blocks of *block* samples with the stacked powers ``Phi^k`` (one batched product per block, same arithmetic).
     """
     Phi, Gam = zoh(A, B, h)
     n, m = B.shape
     X = np.empty((n_samples, n, m))
+    if n == 0:
+        return X
+    block = max(1, min(block, n_samples))
+    P = np.empty((block, n, n))      # Phi^k
+    Sg = np.empty((block, n, m))     # sum_{i<k} Phi^i Gamma
+    P[0] = np.eye(n)
+    Sg[0] = 0.0
+    for k in range(1, block):
+        P[k] = Phi @ P[k - 1]
+        Sg[k] = Phi @ Sg[k - 1] + Gam
+    PB = Phi @ P[-1]
+    SB = Phi @ Sg[-1] + Gam
     x = np.zeros((n, m))
-    for k in range(n_samples):
-        X[k] = x
-        x = Phi @ x + Gam
+    for start in range(0, n_samples, block):
+        stop = min(start + block, n_samples)
+        X[start:stop] = (P[:stop - start] @ x) + Sg[:stop - start]
+        x = PB @ x + SB
     return X
 
 
@@ -250,9 +264,26 @@ def coupling_matrix(n: int, coupling_weight: float) -> np.ndarray:
     return c
 
 
+def _mul2(A, B):
+    """Stacked 2x2 complex products (much faster than ``@`` on tiny matrices)."""
+    out = np.empty(np.broadcast_shapes(A.shape, B.shape), dtype=np.result_type(A, B))
+    out[:, 0, 0] = A[:, 0, 0] * B[:, 0, 0] + A[:, 0, 1] * B[:, 1, 0]
+    out[:, 0, 1] = A[:, 0, 0] * B[:, 0, 1] + A[:, 0, 1] * B[:, 1, 1]
+    out[:, 1, 0] = A[:, 1, 0] * B[:, 0, 0] + A[:, 1, 1] * B[:, 1, 0]
+    out[:, 1, 1] = A[:, 1, 0] * B[:, 0, 1] + A[:, 1, 1] * B[:, 1, 1]
+    return out
+
+
 def loop_freq(Gf, Kf):
     """``(S, T, KS)`` from frequency responses ``Gf`` (n_w, ny, nu) and ``Kf`` (n_w, nu, ny)."""
     ny = Gf.shape[1]
+    if Gf.shape[1:] == (2, 2) and Kf.shape[1:] == (2, 2):
+        L = _mul2(Gf, Kf)
+        a, b, c, d = 1 + L[:, 0, 0], L[:, 0, 1], L[:, 1, 0], 1 + L[:, 1, 1]
+        det = a * d - b * c
+        S = np.empty_like(L)
+        S[:, 0, 0], S[:, 0, 1], S[:, 1, 0], S[:, 1, 1] = d / det, -b / det, -c / det, a / det
+        return S, _mul2(L, S), _mul2(Kf, S)
     L = Gf @ Kf
     S = np.linalg.inv(np.eye(ny)[None] + L)
     T = L @ S
@@ -260,7 +291,12 @@ def loop_freq(Gf, Kf):
 
 
 def sigma_max(M) -> np.ndarray:
-    """Largest singular value of each matrix in the stack *M* (n_w, p, q)."""
+    """Largest singular value of each matrix in the stack *M* (n_w, p, q); closed form for 2x2."""
+    M = np.asarray(M)
+    if M.shape[1:] == (2, 2):
+        f = np.sum(np.abs(M) ** 2, axis=(1, 2))
+        d = np.abs(M[:, 0, 0] * M[:, 1, 1] - M[:, 0, 1] * M[:, 1, 0])
+        return np.sqrt(0.5 * (f + np.sqrt(np.maximum(f * f - 4 * d * d, 0.0))))
     return np.linalg.svd(M, compute_uv=False)[:, 0]
 
 
@@ -342,3 +378,35 @@ def check_omega(name: str, omega, default) -> np.ndarray:
 
 def spectral_abscissa(A) -> float:
     return float(np.max(np.linalg.eigvals(A).real)) if A.size else -np.inf
+
+
+def _ss_to_state(sys):
+    return ("__statespace__", np.asarray(sys.A, float), np.asarray(sys.B, float), np.asarray(sys.C, float),
+            np.asarray(sys.D, float), list(sys.input_labels), list(sys.output_labels), sys.name)
+
+
+def _state_to_ss(v):
+    _, A, B, C, D, inputs, outputs, name = v
+    return control.ss(A, B, C, D, inputs=inputs, outputs=outputs, name=name)
+
+
+class PicklableLTIMixin:
+    """Pickle support for results holding ``control.StateSpace`` objects.
+
+    python-control 0.10.2 stores lambdas in every ``StateSpace`` (its nonlinear-I/O update/output functions), so
+    ``pickle.dumps(control.ss(...))`` fails; results that must travel to Dask workers store the matrices instead and
+    rebuild the model on unpickling.
+    """
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        for k, v in state.items():
+            if isinstance(v, control.StateSpace):
+                state[k] = _ss_to_state(v)
+        return state
+
+    def __setstate__(self, state):
+        for k, v in state.items():
+            if isinstance(v, tuple) and v and isinstance(v[0], str) and v[0] == "__statespace__":
+                state[k] = _state_to_ss(v)
+        self.__dict__.update(state)

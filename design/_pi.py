@@ -1,0 +1,545 @@
+"""PI controller by frequency-response approximation of a high-order controller K0 (paper section 3).
+
+With ``Delta K = K - K0`` and ``S0 = (I + G K0)^-1``, the closed-loop error is exactly
+``T - T0 = S G Delta K S0`` (paper eq. 13); with ``S ~ S0`` it is affine in K, and for ``K(p) = K_p + K_i / s``
+(8 real parameters for 2x2) the fit ``sum_k ||Wu (K(p) - K0) Wy||_F^2`` with ``Wu = S0 G``, ``Wy = S0`` (eqs. 14-15)
+is a real linear least-squares problem through ``vec(Wu X Wy) = (Wy^T kron Wu) vec(X)``.
+
+Enns' condition ``||S0 G Delta K||_inf < 1`` (eq. 16; Enns 1984; Zhou, Doyle & Glover 1996, ch. 19) guarantees that K
+stabilises G when K and K0 have the same number of closed right-half-plane poles.  It is only sufficient, and it is
+not always attainable by a PI: the smallest Enns index any PI reaches on the grid is computed exactly (a convex
+program in the 8 parameters) and, where it is below ``1 - enns_margin``, the fit is solved with the condition as a
+constraint.  Where it is not (method.md §7, §10: the delay-only K0 of Table 1), the result says so with the index,
+stability is certified directly (closed-loop poles and the multivariable argument check of :func:`design.check`),
+and the 8 parameters are refined on the closed-loop criteria (ISE subject to ``|u| <= u_max``,
+``sigma_max(T)|l| <= 1 - margin`` and a minimum decay rate) starting from the approximation.
+
+Caveat (method.md §7 pitfall): the PI has integrators at s = 0 while K0 of :func:`design.qparam_design` has
+near-integrators at ``-eps``; the pole-count premise of Enns' lemma then fails, and below ``eps`` the index grows
+without bound.  The index is computed on the fit grid (the paper's 50 points on [1e-4, 0.1] rad/s) and reported also on the dense
+grid [1e-6, 10] rad/s, where the low-frequency growth shows.
+"""
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+import scipy.optimize
+import control
+
+from sysid._errors import SolverError
+from sysid._lti import freqresp
+from sysid._util import check_choice, check_nonnegative, check_positive, describe
+
+from ._check import CheckResult, evaluate_loop, plot_steps
+from ._lti import (DENSE_OMEGA, as_weight, check_continuous_model, check_omega, check_scaling,
+                   closed_loop, coupling_matrix, foh_matrix, loop_freq, scale_controller, scale_plant, sigma_max,
+                   step_states)
+from ._lti import check_time_grid as _check_tgrid
+
+__all__ = ["reduce_pi", "PIResult", "pi_statespace"]
+
+
+def pi_statespace(kp, ki) -> control.StateSpace:
+    """``K(s) = K_p + K_i / s`` with one integrator per controller input (n_y states)."""
+    kp = np.atleast_2d(np.asarray(kp, dtype=float))
+    ki = np.atleast_2d(np.asarray(ki, dtype=float))
+    ny = kp.shape[1]
+    return control.ss(np.zeros((ny, ny)), np.eye(ny), ki, kp)
+
+
+def pi_transfer_function(kp, ki, *, inputs=None, outputs=None, name="PI") -> control.TransferFunction:
+    """Eq. (22) form ``K_ij(s) = (kp_ij s + ki_ij) / s``."""
+    nu, ny = kp.shape
+    nums = [[[float(kp[i, j]), float(ki[i, j])] for j in range(ny)] for i in range(nu)]
+    dens = [[[1.0, 0.0] for _ in range(ny)] for _ in range(nu)]
+    kw = {}
+    if inputs is not None:
+        kw["inputs"] = inputs
+    if outputs is not None:
+        kw["outputs"] = outputs
+    return control.tf(nums, dens, name=name, **kw)
+
+
+@dataclass(eq=False)
+class PIResult:
+    """Result of :func:`reduce_pi`; numbers refer to the scaled loop when a scaling was given (:attr:`units`).
+
+    Attributes
+    ----------
+    controller : control.TransferFunction
+        The PI in the units of the plant as passed, eq. (22) form ``K_ij = kp_ij (s + a_ij) / s``.
+    kp, ki, a : ndarray
+        Unscaled gains (``a = ki / kp``, the PI zeros [rad/s]); ``kp_scaled``, ``ki_scaled`` for the scaled loop.
+    enns_index : float
+        ``max_w sigma_max(S0 G (K - K0))`` of the returned PI on :attr:`enns_omega`.
+    enns_index_fit : float
+        The same for the frequency-response fit (before any refinement).
+    enns_index_min : float or None
+        The smallest index any PI reaches on the grid (None if not computed, ``stability != "enns"``).
+    enns_met : bool
+        Whether the returned PI satisfies Enns' condition (``enns_index < 1``).
+    stage : str
+        ``"enns-constrained fit"``, ``"fit"`` or ``"refined"`` (what produced :attr:`controller`).
+    fit_cost : float
+        ``sum_k ||Wu (K - K0) Wy||_F^2`` of the returned PI on :attr:`omega` (``fit_cost_fit`` for the fit).
+    check, check_fit, check_K0, reference_check : CheckResult
+        :func:`design.check`-style reports (same grids, same units) of the returned PI, of the fit, of K0 and of the
+        optional reference controller (e.g. the paper's eq. 22).
+    poles, ise, u_peak, rs_index : shortcuts into :attr:`check`.
+    """
+
+    controller: control.TransferFunction
+    kp: np.ndarray
+    ki: np.ndarray
+    kp_scaled: np.ndarray
+    ki_scaled: np.ndarray
+    enns_index: float
+    enns_index_fit: float
+    enns_index_min: float | None
+    enns_met: bool
+    enns_omega: np.ndarray
+    stage: str
+    fit_cost: float
+    fit_cost_fit: float
+    omega: np.ndarray
+    check: CheckResult
+    check_fit: CheckResult
+    check_K0: CheckResult | None
+    reference_check: CheckResult | None
+    units: str
+    weights: str
+    stability: str
+    u_max: float
+    margin: float
+    time: float
+    refine_info: dict = field(default_factory=dict)
+
+    @property
+    def a(self) -> np.ndarray:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return self.ki / self.kp
+
+    @property
+    def poles(self) -> np.ndarray:
+        return self.check.poles
+
+    @property
+    def ise(self) -> float:
+        return self.check.ise
+
+    @property
+    def u_peak(self) -> float:
+        return self.check.u_peak
+
+    @property
+    def rs_index(self):
+        return self.check.rs_index
+
+    @property
+    def stable(self) -> bool:
+        return self.check.stable
+
+    def as_dict(self) -> dict:
+        d = {
+            "units": self.units, "stage": self.stage, "weights": self.weights, "stability": self.stability,
+            "kp": self.kp.tolist(), "ki": self.ki.tolist(), "a": self.a.tolist(),
+            "kp_scaled": self.kp_scaled.tolist(), "ki_scaled": self.ki_scaled.tolist(),
+            "enns_index": self.enns_index, "enns_index_fit": self.enns_index_fit,
+            "enns_index_min": self.enns_index_min, "enns_met": self.enns_met,
+            "enns_omega_range": [float(self.enns_omega[0]), float(self.enns_omega[-1])],
+            "fit_cost": self.fit_cost, "fit_cost_fit": self.fit_cost_fit, "time": self.time,
+            "check": self.check.as_dict(), "check_fit": self.check_fit.as_dict(),
+            "refine": self.refine_info,
+        }
+        if self.check_K0 is not None:
+            d["check_K0"] = self.check_K0.as_dict()
+            d["ise_ratio_to_K0"] = self.check.ise / self.check_K0.ise
+        if self.reference_check is not None:
+            d["reference_check"] = self.reference_check.as_dict()
+        return d
+
+    def summary(self) -> str:
+        def row(c: CheckResult, enns):
+            rs = "-" if c.rs_index is None else f"{c.rs_index:.3f}"
+            en = "-" if enns is None else f"{enns:.3g}"
+            return (f"  {c.name:<22s} {str(c.stable):<6s} {c.spectral_abscissa:>10.3g} {c.u_peak:>7.3f} "
+                    f"{c.ise:>9.1f} {rs:>7s} {en:>7s}")
+
+        kp = np.array2string(self.kp, precision=4, suppress_small=False)
+        a = np.array2string(self.a, precision=4)
+        lines = [
+            f"PI reduction ({self.units}); weights {self.weights!r}, stability {self.stability!r}; "
+            f"result from: {self.stage}",
+            f"  K_ij(s) = kp_ij (s + a_ij)/s, unscaled: kp = {kp.replace(chr(10), '')}, a = {a.replace(chr(10), '')}",
+            f"  Enns index max sigma(S0 G (K - K0)) on [{self.enns_omega[0]:.3g}, {self.enns_omega[-1]:.3g}] rad/s: "
+            f"fit {self.enns_index_fit:.3g}, returned PI {self.enns_index:.3g}"
+            + ("" if self.enns_index_min is None else f", smallest reachable by a PI {self.enns_index_min:.3g}")
+            + (" -> condition met" if self.enns_met else " -> condition NOT met; stability certified directly"),
+            f"  {'controller':<22s} {'stable':<6s} {'max Re p':>10s} {'|u|pk':>7s} {'ISE':>9s} {'rs':>7s} {'Enns':>7s}",
+        ]
+        if self.check_K0 is not None:
+            lines.append(row(self.check_K0, None))
+        lines.append(row(self.check_fit, self.enns_index_fit))
+        lines.append(row(self.check, self.enns_index))
+        if self.reference_check is not None:
+            lines.append(row(self.reference_check, self.refine_info.get("reference_enns_index")))
+        if self.check_K0 is not None:
+            lines.append(f"  ISE ratio to K0: {self.check.ise / self.check_K0.ise:.3f}")
+        return "\n".join(lines)
+
+    def to_dataframe(self) -> pd.DataFrame:
+        """One row per controller evaluated (K0, fit, returned PI, reference) with the check's figures."""
+        rows = []
+        for c, en in ((self.check_K0, None), (self.check_fit, self.enns_index_fit), (self.check, self.enns_index),
+                      (self.reference_check, self.refine_info.get("reference_enns_index"))):
+            if c is None:
+                continue
+            d = c.as_dict()
+            rows.append({"controller": c.name, "stable": d["stable"], "spectral_abscissa": d["spectral_abscissa"],
+                         "u_peak": d["u_peak"], "ise": d["ise"], "rs_index": d["rs_index"],
+                         "peak_S": d["peak_S"], "delay_tolerated": d["delay_tolerated"], "enns_index": en})
+        return pd.DataFrame(rows)
+
+    def plot(self, ax=None, **kw):
+        """Paper Fig. 7 style: set-point steps of K0, the returned PI and the reference (if any)."""
+        curves = []
+        for c in (self.check_K0, self.check, self.reference_check):
+            if c is not None:
+                curves.append((c.t, c.y, c.u, c.name))
+        return plot_steps(curves, ax=ax, **kw)
+
+
+def _kron_stack(Wu, Wy):
+    nw = Wu.shape[0]
+    return np.stack([np.kron(Wy[w].T, Wu[w]) for w in range(nw)])
+
+
+def _vecF(X):
+    """Column-major vec of each matrix in a stack (n_w, p, q) -> (n_w, p*q)."""
+    return np.swapaxes(X, 1, 2).reshape(X.shape[0], -1)
+
+
+def _unvecF(v, p, q):
+    return v.reshape(q, p).T
+
+
+def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scaling=None, weight=None,
+              u_max=2.0, coupling_weight=0.5, margin=0.02, enns_margin=0.02, enns_omega=None, refine="auto",
+              time_grid=None, check_time_grid=None, dense_omega=None, min_decay=1e-6, reference=None,
+              solver=None, max_refine_iterations=200) -> PIResult:
+    """PI controller ``K_p + K_i/s`` per element approximating K0 in the closed loop (paper eqs. 13-16).
+
+    Parameters
+    ----------
+    plant : python-control model
+        The (stable or not) continuous-time plant the loop is closed around, physical units with *scaling*.
+    K0 : python-control model or QParamResult
+        The high-order controller (unscaled, same units as *plant*).  A :class:`design.QParamResult` supplies its
+        controller, and its scaling when *scaling* is None.
+    omega : array, optional
+        Fit frequencies [rad/s]; default the paper's 50 log-spaced points on [1e-4, 0.1].
+    weights : {"paper", "none"}
+        ``"paper"``: ``Wu = S0 G``, ``Wy = S0`` (eq. 15); ``"none"``: plain ``||K - K0||_F`` fit.
+    stability : {"enns", "direct", "none"}
+        ``"enns"``: impose ``max sigma(S0 G Delta K) <= 1 - enns_margin`` on the grid when a PI can meet it;
+        ``"direct"``: unconstrained fit, stability certified directly; ``"none"``: unconstrained fit, no refinement.
+    scaling : (L, R) or None
+        Eq. (18); specifications and reported numbers refer to the scaled loop.
+    weight : optional
+        Uncertainty bound ``l_Delta`` for the robust-stability index (see :func:`design.check`).
+    u_max, coupling_weight, margin : float
+        Closed-loop specifications of the refinement: ``|u| <= u_max``, ISE coupling weight,
+        ``sigma_max(T)|l| <= 1 - margin``.
+    enns_omega : array, optional
+        Grid of the Enns index (default: the fit grid *omega*); the index on the dense grid is reported too
+        (``refine_info["enns_index_dense"]``).
+    refine : {"auto", True, False}
+        Refine the 8 parameters on the closed-loop criteria: "auto" when Enns' condition is not met or the fit
+        misses a specification (stability, ``u_max``, robust stability).
+    time_grid : array, optional
+        Grid of the refinement's step responses (default 0..30000 s, 3001 points, FOH ISE).
+    check_time_grid : array, optional
+        Grid of the reported checks (default 0..30000 s, 30001 points, trapezoidal ISE: the paper's reference).
+    min_decay : float
+        Refinement constraint ``max Re(poles) <= -min_decay`` [rad/s].
+    reference : python-control model, optional
+        Another controller (e.g. :func:`sysid.paper.pi_controller`) evaluated the same way for comparison.
+
+    Returns
+    -------
+    PIResult
+
+    References
+    ----------
+    Paper section 3, eqs. (13)-(16); Engell (1988); Enns (1984); Zhou, Doyle & Glover (1996) ch. 19;
+    method.md §7.
+    """
+    import cvxpy as cp
+
+    t_start = time.perf_counter()
+    from ._qparam import QParamResult
+
+    if isinstance(K0, QParamResult):
+        if scaling is None:
+            scaling = K0.scaling
+        K0 = K0.controller
+    G = check_continuous_model("plant", plant)
+    K0m = check_continuous_model("K0", K0)
+    ny, nu = G.noutputs, G.ninputs
+    if K0m.ninputs != ny or K0m.noutputs != nu:
+        raise ValueError(f"K0 must be {nu}x{ny} (plant inputs x plant outputs), got {K0m.noutputs}x{K0m.ninputs}")
+    L, R = check_scaling(scaling, ny, nu)
+    weights = check_choice("weights", weights, {"paper", "none"})
+    stability = check_choice("stability", stability, {"enns", "direct", "none"})
+    if refine not in ("auto", True, False):
+        raise ValueError(f"refine must be 'auto', True or False, got {describe(refine)}")
+    u_max = check_positive("u_max", u_max)
+    cw = check_nonnegative("coupling_weight", coupling_weight)
+    margin = check_nonnegative("margin", margin)
+    enns_margin = check_nonnegative("enns_margin", enns_margin)
+    min_decay = check_nonnegative("min_decay", min_decay)
+    W = as_weight(weight)
+    w_fit = check_omega("omega", omega, (1e-4, 0.1, 50))
+    w_enns = w_fit.copy() if enns_omega is None else check_omega("enns_omega", enns_omega, DENSE_OMEGA)
+    w_dense = check_omega("dense_omega", dense_omega, DENSE_OMEGA)
+    t_ref, h_ref = _check_tgrid(np.linspace(0, 30000.0, 3001) if time_grid is None else time_grid)
+    t_chk = np.linspace(0, 30000.0, 30001) if check_time_grid is None else check_time_grid
+    units = "as given" if scaling is None else "scaled loop Gs = L G R, Ks = R^-1 K L^-1 (eq. 18)"
+    solver = solver or "CLARABEL"
+
+    Gs = scale_plant(G, L, R)
+    K0s = scale_controller(K0m, L, R)
+    Ri, Li = np.linalg.inv(R), np.linalg.inv(L)
+
+    # ---- frequency data ---------------------------------------------------------------------------------------
+    def fr(w):
+        Gf = freqresp(Gs, w)
+        K0f = freqresp(K0s, w)
+        S0, _, _ = loop_freq(Gf, K0f)
+        return Gf, K0f, S0
+
+    Gf, K0f, S0 = fr(w_fit)
+    if weights == "paper":
+        Wu, Wy = S0 @ Gf, S0
+    else:
+        Wu = np.broadcast_to(np.eye(ny), (w_fit.size, ny, ny)).astype(complex)
+        Wy = np.broadcast_to(np.eye(ny), (w_fit.size, ny, ny)).astype(complex)
+    M = _kron_stack(Wu, Wy)                                   # (n_w, ny*ny, nu*ny)
+    s = 1j * w_fit
+    A_fit = np.concatenate([M, M / s[:, None, None]], axis=2)  # columns: vec(Kp), vec(Ki) (column-major)
+    b_fit = np.einsum("wij,wj->wi", M, _vecF(K0f))
+    # parameter scaling: Ki enters with 1/omega; scale its columns to the grid's geometric centre
+    wc = float(np.sqrt(w_fit[0] * w_fit[-1]))
+    psc = np.concatenate([np.ones(nu * ny), np.full(nu * ny, wc)])
+    Ar = np.vstack([A_fit.real.reshape(-1, 2 * nu * ny), A_fit.imag.reshape(-1, 2 * nu * ny)]) * psc[None, :]
+    br = np.concatenate([b_fit.real.ravel(), b_fit.imag.ravel()])
+
+    def params_to_k(theta):
+        v = theta * psc
+        kp = _unvecF(v[:nu * ny], nu, ny)
+        ki = _unvecF(v[nu * ny:], nu, ny)
+        return kp, ki
+
+    def k_to_params(kp, ki):
+        return np.concatenate([_vecF(kp[None])[0], _vecF(ki[None])[0]]) / psc
+
+    def fit_cost(theta):
+        return float(np.sum((Ar @ theta - br) ** 2))
+
+    # Enns operator on its grid: S0 G (Kp + Ki/s - K0)
+    Ge, K0e, S0e = fr(w_enns)
+    SG = S0e @ Ge
+    se = 1j * w_enns
+
+    def enns(kp, ki):
+        dK = kp[None] + ki[None] / se[:, None, None] - K0e
+        return float(np.max(sigma_max(SG @ dK)))
+
+    theta_fit = np.linalg.lstsq(Ar, br, rcond=None)[0]
+    enns_fit = enns(*params_to_k(theta_fit))
+    enns_min = None
+    stage = "fit"
+    theta = theta_fit
+    info = {"fit_unconstrained_enns_index": enns_fit}
+
+    if stability == "enns":
+        # exact convex programme in the 8 parameters: sigma_max of the real embedding at each grid point,
+        # on a subset of the Enns grid, refined by adding the worst dense points
+        sub = np.unique(np.linspace(0, w_enns.size - 1, min(w_enns.size, 200)).astype(int))
+        th = cp.Variable(theta.size)
+        gam = cp.Variable()
+
+        # S0 G (Kp + Ki/s - K0) = SG (sum_p theta_p psc_p E_p) - SG K0, E_p the unit matrix of parameter p
+        n_th = theta.size
+        Ep = np.zeros((n_th, nu, ny))
+        for p in range(n_th):
+            col, row = divmod(p % (nu * ny), nu)
+            Ep[p, row, col] = psc[p]
+        kp_part = np.einsum("wij,pjk->wikp", SG, Ep[:nu * ny])                    # (n_w, ny, ny, 4)
+        ki_part = np.einsum("wij,pjk->wikp", SG / se[:, None, None], Ep[nu * ny:])
+        Bth = np.concatenate([kp_part, ki_part], axis=3)                          # (n_w, ny, ny, n_th)
+        base = -SG @ K0e
+
+        def enns_cons(idx, bound):
+            Em = np.zeros((idx.size, 2 * ny, 2 * ny, n_th))
+            E0 = np.zeros((idx.size, 2 * ny, 2 * ny))
+            B_, b_ = Bth[idx], base[idx]
+            Em[:, :ny, :ny], Em[:, :ny, ny:], Em[:, ny:, :ny], Em[:, ny:, ny:] = B_.real, -B_.imag, B_.imag, B_.real
+            E0[:, :ny, :ny], E0[:, :ny, ny:], E0[:, ny:, :ny], E0[:, ny:, ny:] = b_.real, -b_.imag, b_.imag, b_.real
+            n2 = 4 * ny * ny
+            big = Em.reshape(idx.size * n2, n_th) @ th + E0.ravel()
+            return [cp.sigma_max(cp.reshape(big[m * n2:(m + 1) * n2], (2 * ny, 2 * ny), order="C")) <= bound
+                    for m in range(idx.size)]
+
+        idx = sub
+        for _ in range(6):
+            pr = cp.Problem(cp.Minimize(gam), enns_cons(idx, gam))
+            try:
+                pr.solve(solver=solver)
+            except cp.error.SolverError as exc:
+                raise SolverError(f"reduce_pi: the Enns-index programme failed ({solver}: {exc})") from None
+            if pr.status not in ("optimal", "optimal_inaccurate"):
+                raise SolverError(f"reduce_pi: the Enns-index programme returned status {pr.status!r}")
+            th_min = np.asarray(th.value, float)
+            kp_, ki_ = params_to_k(th_min)
+            dK = kp_[None] + ki_[None] / se[:, None, None] - K0e
+            vals = sigma_max(SG @ dK)
+            worst = int(np.argmax(vals))
+            if vals[worst] <= float(gam.value) * (1 + 1e-4) or worst in idx:
+                break
+            idx = np.union1d(idx, [worst])
+        enns_min = float(np.max(vals))
+        info["enns_min_parameters_kp_scaled"] = kp_.tolist()
+        if enns_min < 1 - enns_margin:
+            bound = 1 - enns_margin
+            for _ in range(6):
+                pr = cp.Problem(cp.Minimize(cp.sum_squares(Ar @ th - br)), enns_cons(idx, bound))
+                pr.solve(solver=solver)
+                if pr.status not in ("optimal", "optimal_inaccurate"):
+                    raise SolverError(f"reduce_pi: the Enns-constrained fit returned status {pr.status!r}")
+                theta_c = np.asarray(th.value, float)
+                kp_, ki_ = params_to_k(theta_c)
+                dK = kp_[None] + ki_[None] / se[:, None, None] - K0e
+                vals = sigma_max(SG @ dK)
+                worst = int(np.argmax(vals))
+                if vals[worst] < 1 or worst in idx:
+                    break
+                idx = np.union1d(idx, [worst])
+            theta = theta_c
+            stage = "enns-constrained fit"
+
+    kp_s, ki_s = params_to_k(theta)
+    chk_kw = dict(weight=W, t=t_chk, omega=w_dense, coupling_weight=cw, units=units)
+    check_fit = evaluate_loop(Gs, pi_statespace(kp_s, ki_s), name=f"PI ({stage})", **chk_kw)
+    enns_stage = enns(kp_s, ki_s)
+    fit_cost_stage = fit_cost(theta)
+
+    def meets(c: CheckResult) -> bool:
+        ok = c.stable and c.spectral_abscissa <= -min_decay and c.u_peak <= u_max * (1 + 1e-6)
+        if W is not None:
+            ok = ok and c.rs_index < 1 - margin * 0.5
+        return bool(ok)
+
+    do_refine = refine is True or (refine == "auto" and stability != "none"
+                                   and (not (enns_stage < 1) or not meets(check_fit)))
+    if do_refine:
+        theta_r, rinfo = _refine(Gs, theta, params_to_k, W, t_ref, h_ref, w_dense, u_max, cw, margin, min_decay,
+                                 max_refine_iterations)
+        info.update(rinfo)
+        kp_r, ki_r = params_to_k(theta_r)
+        chk_r = evaluate_loop(Gs, pi_statespace(kp_r, ki_r), name="PI (refined)", **chk_kw)
+        if meets(chk_r) or not meets(check_fit):
+            theta, kp_s, ki_s, stage = theta_r, kp_r, ki_r, "refined"
+            final = chk_r
+        else:  # pragma: no cover - the refinement made a compliant fit worse: keep the fit
+            final = check_fit
+            info["refinement_rejected"] = True
+    else:
+        final = check_fit
+    if not meets(final):
+        warnings.warn("reduce_pi: the returned PI does not meet every specification (see summary())",
+                      RuntimeWarning, stacklevel=2)
+    kp_u = R @ kp_s @ L
+    ki_u = R @ ki_s @ L
+    K = pi_transfer_function(kp_u, ki_u, inputs=[f"e_{o}" for o in G.output_labels],
+                             outputs=list(G.input_labels), name="PI")
+    check_K0 = evaluate_loop(Gs, K0s, name="K0", **chk_kw)
+    enns_final = enns(kp_s, ki_s)
+    # the same index on the dense grid (it grows without bound below the fit band: see the module notes)
+    Gd_, K0d_, S0d_ = fr(w_dense)
+    SGd = S0d_ @ Gd_
+    info["enns_index_dense"] = float(np.max(sigma_max(
+        SGd @ (kp_s[None] + ki_s[None] / (1j * w_dense)[:, None, None] - K0d_))))
+    info["enns_dense_omega_range"] = [float(w_dense[0]), float(w_dense[-1])]
+    ref_chk = None
+    if reference is not None:
+        Kr = check_continuous_model("reference", reference)
+        Krs = scale_controller(Kr, L, R)
+        ref_chk = evaluate_loop(Gs, Krs, name=getattr(reference, "name", None) or "reference", **chk_kw)
+        Krf = freqresp(Krs, w_enns)
+        info["reference_enns_index"] = float(np.max(sigma_max(SG @ (Krf - K0e))))
+        info["reference_enns_index_dense"] = float(np.max(sigma_max(SGd @ (freqresp(Krs, w_dense) - K0d_))))
+    return PIResult(controller=K, kp=kp_u, ki=ki_u, kp_scaled=kp_s, ki_scaled=ki_s, enns_index=enns_final,
+                    enns_index_fit=enns_stage, enns_index_min=enns_min, enns_met=bool(enns_final < 1),
+                    enns_omega=w_enns, stage=stage, fit_cost=fit_cost(theta), fit_cost_fit=fit_cost_stage,
+                    omega=w_fit, check=final, check_fit=check_fit, check_K0=check_K0, reference_check=ref_chk,
+                    units=units, weights=weights, stability=stability, u_max=u_max, margin=margin,
+                    time=time.perf_counter() - t_start, refine_info=info)
+
+
+def _refine(Gs, theta0, params_to_k, W, t, h, w_dense, u_max, cw, margin, min_decay, max_iter):
+    """SLSQP on the 8 PI parameters: min FOH ISE s.t. |u| <= u_max, rs <= 1 - margin, max Re(pole) <= -min_decay."""
+    ny = Gs.noutputs
+    Gf = freqresp(Gs, w_dense)
+    wmag = W(w_dense) if W is not None else None
+    c = coupling_matrix(ny, cw)
+    dg, od = foh_matrix(t.size, h)
+    u_guard = 1e-3
+    cache = {}
+
+    def evaluate(theta):
+        key = theta.tobytes()
+        if key in cache:
+            return cache[key]
+        kp, ki = params_to_k(theta)
+        K = pi_statespace(kp, ki)
+        A, B, Cy, Dy, Cu, Du = closed_loop(Gs, K)
+        sa = float(np.max(np.linalg.eigvals(A).real))
+        if sa >= 0:
+            # unstable: the finite-horizon figures are meaningless; keep the constraint informative
+            out = (1e6 * (1 + sa), -1e3, -1e3, -sa - min_decay)
+            cache[key] = out
+            return out
+        X = step_states(A, B, t.size, h)
+        y = np.einsum("ij,njk->nik", Cy, X) + Dy[None]
+        u = np.einsum("ij,njk->nik", Cu, X) + Du[None]
+        e = np.eye(ny)[None] - y
+        ise = float(np.sum(c * (np.einsum("n,nik->ik", dg, e * e) + 2 * np.einsum("n,nik->ik", od, e[:-1] * e[1:]))))
+        upk = float(np.max(np.abs(u))) * (1 + u_guard)   # guard: the report re-checks on a finer grid
+        if wmag is not None:
+            Kf = kp[None] + ki[None] / (1j * w_dense)[:, None, None]
+            _, T, _ = loop_freq(Gf, Kf)
+            rs = float(np.max(sigma_max(T) * wmag))
+            g_rs = (1 - margin) - rs
+        else:
+            g_rs = 1.0
+        out = (ise, u_max - upk, g_rs, -sa - min_decay)
+        cache[key] = out
+        return out
+
+    f0 = evaluate(theta0)
+    scale = max(abs(f0[0]), 1.0) if f0[0] < 1e5 else 1e3
+    cons = [{"type": "ineq", "fun": lambda th, k=k: evaluate(th)[k] * (1e6 if k == 3 else 1.0)} for k in (1, 2, 3)]
+    res = scipy.optimize.minimize(lambda th: evaluate(th)[0] / scale, theta0, method="SLSQP", constraints=cons,
+                                  options={"maxiter": max_iter, "ftol": 1e-9})
+    theta = np.asarray(res.x, float)
+    fin = evaluate(theta)
+    info = {"refine_method": "SLSQP", "refine_success": bool(res.success), "refine_message": str(res.message),
+            "refine_iterations": int(res.nit), "refine_evaluations": len(cache),
+            "refine_ise_foh": fin[0], "refine_constraints": {"u_max_minus_u_peak": fin[1], "rs_slack": fin[2],
+                                                              "decay_slack": fin[3]}}
+    return theta, info
