@@ -388,7 +388,7 @@ def _fit_unit(unit: _Unit, *, stable: bool, sk_iterations: int, refine: bool, x_
         info["sk_iterations"] = it
         if best is None or c < best["cost"]:
             best = {"roots": cand, "nums": nums, "cost": c}
-        if abs(prev_cost - c) <= 1e-10 * max(prev_cost, 1e-300) or c <= 1e-30 * unit.norm2:
+        if c <= 1e-30 * unit.norm2 or (np.isfinite(prev_cost) and abs(prev_cost - c) <= 1e-10 * prev_cost):
             break
         prev_cost = c
     if best is None:
@@ -489,6 +489,23 @@ class FrequencyFitResult:
     order_scan: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
 
+    # python-control 0.10 StateSpace objects hold a lambda and do not pickle; results must (Dask), so state-space
+    # attributes travel as their matrices and signal names.
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        for k, v in state.items():
+            if isinstance(v, control.StateSpace):
+                state[k] = ("__statespace__", np.asarray(v.A), np.asarray(v.B), np.asarray(v.C), np.asarray(v.D),
+                            v.dt, list(v.input_labels), list(v.output_labels), v.name)
+        return state
+
+    def __setstate__(self, state):
+        for k, v in state.items():
+            if isinstance(v, tuple) and len(v) == 9 and isinstance(v[0], str) and v[0] == "__statespace__":
+                _, A, B, C, D, dt, ins, outs, name = v
+                state[k] = control.ss(A, B, C, D, dt, inputs=ins, outputs=outs, name=name)
+        self.__dict__.update(state)
+
     @property
     def max_rel_error(self) -> float:
         """Largest weighted relative error over the elements."""
@@ -551,8 +568,8 @@ class FrequencyFitResult:
 
         ny, nu = self.orders.shape
         if ax is None:
-            _, ax = plt.subplots(2 * ny, nu, figsize=(5.5 * nu, 4.4 * ny), sharex=True, squeeze=False,
-                                 layout="constrained")
+            fig, ax = plt.subplots(2 * ny, nu, figsize=(5.5 * nu, 4.4 * ny), sharex=True, squeeze=False)
+            fig.subplots_adjust(hspace=0.25, wspace=0.3)
         ax = np.asarray(ax, dtype=object).reshape(-1)
         if ax.size != 2 * ny * nu:
             raise ValueError(f"ax must hold {2 * ny * nu} axes (2 per element: magnitude, phase), got {ax.size}")

@@ -394,3 +394,12 @@ def test_other_bad_arguments_raise(siso):
         sysid.reduce_model(Gd, 1, omega=[0.1, 4.0])
     with pytest.raises(ValueError, match="one row per frequency"):
         sysid.fit_frequency_response(w, H[:-1], orders=1)
+
+
+def test_reduction_result_with_state_space_original_pickles():
+    Gd = control.sample_system(control.ss(control.tf([0.5, 0.3], [1.0, 0.3, 0.02])), 1.0)
+    res = sysid.reduce_model(Gd, 2, weight=None)
+    back = pickle.loads(pickle.dumps(res))
+    assert isinstance(back.original, control.StateSpace) and back.original.dt == 1.0
+    np.testing.assert_array_equal(back.original.A, res.original.A)
+    assert back.summary() == res.summary()
