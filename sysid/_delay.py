@@ -14,12 +14,14 @@ The paper (section 4.4) uses ``theta_max = 170 s``.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import control
 
 from ._util import check_finite_array, check_nonnegative, check_positive
 
-__all__ = ["delay_bound", "delay_weight"]
+__all__ = ["delay_bound", "delay_weight", "delay_cover", "DelayCover"]
 
 
 def delay_bound(omega, theta_max) -> np.ndarray:
@@ -68,3 +70,59 @@ def delay_weight(theta_max, order: int = 3, *, gain_uncertainty: float = 0.0) ->
         num = np.polymul(num, [a * a, 2 * 0.838 * a, 1.0])
         den = np.polymul(den, [a * a, 2 * 0.685 * a, 1.0])
     return control.tf(num, den, name=f"delay_weight_{th:g}s_order{order}")
+
+
+@dataclass(frozen=True)
+class DelayCover:
+    """How a delay weight covers the exact bound on a frequency grid (ratios ``|w(j omega)| / l_theta(omega)``).
+
+    ``min_ratio < 1`` means the weight *under*-bounds (does not cover) by ``underbound = 1 - min_ratio``;
+    ``overbound = max_ratio - 1`` is the conservatism.
+    """
+
+    theta_max: float
+    order: int
+    min_ratio: float
+    max_ratio: float
+    omega_min_ratio: float
+    omega_max_ratio: float
+    n_omega: int
+
+    @property
+    def covers(self) -> bool:
+        return self.min_ratio >= 1.0 - 1e-9
+
+    @property
+    def underbound(self) -> float:
+        return max(0.0, 1.0 - self.min_ratio)
+
+    @property
+    def overbound(self) -> float:
+        return max(0.0, self.max_ratio - 1.0)
+
+    def summary(self) -> str:
+        verdict = "covers" if self.covers else f"UNDER-bounds by {100 * self.underbound:.1f} %"
+        return (f"delay weight order {self.order}, theta_max = {self.theta_max:g} s: {verdict} the exact bound on "
+                f"{self.n_omega} frequencies; ratio |w|/l in [{self.min_ratio:.4f} (omega = "
+                f"{self.omega_min_ratio:.3g}), {self.max_ratio:.4f} (omega = {self.omega_max_ratio:.3g})] rad/s")
+
+
+def delay_cover(theta_max, order: int = 3, omega=None, *, gain_uncertainty: float = 0.0) -> DelayCover:
+    """Measure how :func:`delay_weight` covers :func:`delay_bound` (default grid: 1e4 points, 1e-6..1 rad/s).
+
+    Since ``l_theta`` is non-decreasing in ``theta``, covering the bound for ``theta_max`` covers every
+    ``|exp(-j omega theta) - 1|`` with ``theta <= theta_max``.  Order 1 reports its known under-bound of about
+    18 % (ratio 0.823 near ``omega theta_max = 2.57``); order 3 covers with about 2 % over-bound.
+    """
+    from ._lti import freqresp
+
+    th = check_positive("theta_max", theta_max)
+    w = np.logspace(-6, 0, 10000) if omega is None else check_finite_array("omega", omega, ndim=1)
+    if np.any(w <= 0):
+        raise ValueError("omega must be > 0 rad/s")
+    W = delay_weight(th, order, gain_uncertainty=gain_uncertainty)
+    mag = np.abs(freqresp(W, w)[:, 0, 0])
+    ratio = mag / delay_bound(w, th)
+    i, j = int(np.argmin(ratio)), int(np.argmax(ratio))
+    return DelayCover(theta_max=th, order=int(order), min_ratio=float(ratio[i]), max_ratio=float(ratio[j]),
+                      omega_min_ratio=float(w[i]), omega_max_ratio=float(w[j]), n_omega=int(w.size))
