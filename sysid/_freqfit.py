@@ -29,6 +29,20 @@ Algorithm (``../shared/docs/method.md`` §7):
    analytic.
 4. Fixed zeros (for instance the right-half-plane zero at +0.0105 shared by all elements of eq. (19)) enter as a
    fixed factor of the numerator.
+5. Sampled models (:func:`reduce_model`): by default the model is first mapped to the continuous-time model whose
+   zero-order-hold sampling it is (matrix logarithm, exact), and that model's response is fitted.  Fitting the
+   response at ``z = exp(j omega dt)`` directly (``d2c="response"``) is offered, but a low-order rational function
+   of ``s`` cannot follow the half-sample lag of the hold: measured on eq. (19) sampled at 60 s, 3rd-order
+   elements reach a weighted relative error of 0.026 that way against 7e-14 through the ZOH inverse, and relH2
+   against the sampled plant (50 points, 1e-4..0.05 rad/s) of 0.016 instead of 2e-9.  ``d2c="auto"`` falls back
+   to the direct fit when no ZOH preimage exists (a pole on the closed negative real axis); the result records
+   which was used.
+
+Measured (tests/test_freqfit*.py, scripts/bench/reduction.py): eq. (19) from its noise-free response (200 points,
+1e-5..1 rad/s) to 1e-15 relative in every coefficient, in about 35 ms for the 2x2 case on one core; eq. (19) padded
+with 4 nearly cancelling pole-zero pairs per element (relative offset 1e-5) back to 3rd order with weighted relative
+error 1.9e-6; GOBF models of the peer-benchmark data reduced to 3rd-order elements with relH2 0.55-0.85 times
+that of the high-order model (the reduction removes estimation noise).
 
 References
 ----------
@@ -388,7 +402,7 @@ def _fit_unit(unit: _Unit, *, stable: bool, sk_iterations: int, refine: bool, x_
         info["sk_iterations"] = it
         if best is None or c < best["cost"]:
             best = {"roots": cand, "nums": nums, "cost": c}
-        if c <= 1e-30 * unit.norm2 or (np.isfinite(prev_cost) and abs(prev_cost - c) <= 1e-10 * prev_cost):
+        if c <= 1e-26 * unit.norm2 or (np.isfinite(prev_cost) and abs(prev_cost - c) <= 1e-10 * prev_cost):
             break
         prev_cost = c
     if best is None:
