@@ -403,3 +403,17 @@ def test_reduction_result_with_state_space_original_pickles():
     assert isinstance(back.original, control.StateSpace) and back.original.dt == 1.0
     np.testing.assert_array_equal(back.original.A, res.original.A)
     assert back.summary() == res.summary()
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.floats(-3, 3).filter(lambda v: abs(v) > 1e-3), st.floats(-3, 3))
+def test_fit_is_equivariant_in_response_gain_and_weight_scale(gain, logw):
+    """Property: scaling the data by c scales the numerator by c; scaling the weight changes nothing."""
+    w = np.logspace(-3, 1, 60)
+    H = (1j * w + 0.3) / ((1j * w + 0.05) * (1j * w + 2.0) * (1j * w + 0.01))   # fitted at order 2: not exact
+    Wt = 1.0 / np.abs(1j * w + 0.1)
+    ref = sysid.fit_frequency_response(w, H, orders=2, weight=Wt)
+    res = sysid.fit_frequency_response(w, gain * H, orders=2, weight=Wt * 10 ** logw)
+    np.testing.assert_allclose(res.model.den[0][0], ref.model.den[0][0], rtol=1e-6)
+    np.testing.assert_allclose(res.model.num[0][0], gain * ref.model.num[0][0], rtol=1e-6)
+    np.testing.assert_allclose(res.rel_error, ref.rel_error, rtol=1e-6)
