@@ -1322,6 +1322,16 @@ class OBFResult:
     experiment_bounds: np.ndarray
     _secs_poles: list
 
+    def __reduce__(self):
+        # python-control models hold a lambda and do not pickle; rebuild the model from its matrices (Dask)
+        import dataclasses
+
+        fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        m = fields.pop("model")
+        spec = (np.asarray(m.A), np.asarray(m.B), np.asarray(m.C), np.asarray(m.D), m.dt, list(m.input_labels),
+                list(m.output_labels), list(m.state_labels))
+        return (_rebuild_result, (spec, fields))
+
     # ---------------------------------------------------------------------------------------------- derived
     @property
     def n_poles(self) -> list[int]:
@@ -1480,3 +1490,9 @@ class OBFResult:
             a.legend(loc="best", fontsize=8)
         ax[-1].set_xlabel("time [s]")
         return ax
+
+
+def _rebuild_result(spec, fields):
+    A, B, C, D, dt, inputs, outputs, states = spec
+    model = control.ss(A, B, C, D, dt, inputs=inputs, outputs=outputs, states=states)
+    return OBFResult(model=model, **fields)
