@@ -633,11 +633,12 @@ class ReductionResult(FrequencyFitResult):
     d2c: str = "continuous"
 
     def summary(self) -> str:
-        kind = (f"discrete (dt = {self.original.dt:g} s; fitted through "
+        kind = (f"a discrete (dt = {self.original.dt:g} s; fitted through "
                 f"{'its exact ZOH continuous equivalent' if self.d2c == 'zoh' else 'its response at exp(j w dt)'})"
-                if is_discrete(self.original) else "continuous")
-        head = (f"Model reduction of a {kind} model of order {self.original_order} to continuous elements of "
-                f"orders {self.orders.tolist()}")
+                if is_discrete(self.original) else "a continuous")
+        what = ("frequency-response data" if isinstance(self.original, control.FrequencyResponseData) else
+                f"model of order {self.original_order}")
+        head = f"Model reduction of {kind} {what} to continuous elements of orders {self.orders.tolist()}"
         return head + "\n" + super().summary()
 
 
@@ -963,6 +964,24 @@ def _reduced_name(model) -> str | None:
     return f"{base}_reduced" if base and not base.startswith("sys[") else None
 
 
+def _reduce_frd(model, orders, *, weight, omega, d2c, **kw) -> ReductionResult:
+    """reduce_model for measured frequency-response data: fit on the data's own frequencies."""
+    if omega is not None:
+        raise ValueError("omega cannot be given for FrequencyResponseData: the fit uses the data's own frequencies "
+                         "(no interpolation)")
+    if d2c not in ("auto", "zoh", "response"):
+        raise ValueError(f"d2c must be one of ['auto', 'response', 'zoh'], got {describe(d2c)}")
+    if is_discrete(model) and d2c == "zoh":
+        raise ValueError("d2c='zoh' needs a state-space or transfer-function model; frequency-response data of a "
+                         "sampled system can only be fitted directly (d2c='response')")
+    w = np.asarray(model.omega, dtype=float)
+    H = np.moveaxis(np.asarray(model.frdata), -1, 0)
+    fit = fit_frequency_response(w, H, orders=orders, weight=weight, inputs=list(model.input_labels),
+                                 outputs=list(model.output_labels), name=_reduced_name(model), **kw)
+    return ReductionResult(**{f: getattr(fit, f) for f in fit.__dataclass_fields__}, original=model,
+                           original_order=0, d2c="response" if is_discrete(model) else "continuous")
+
+
 def reduce_model(model, orders, *, weight="paper", omega=None, d2c="auto", num_orders=None,
                  common_denominator=False, stable=True, fixed_zeros=None, max_order=8, tol=1e-3,
                  refine=True) -> ReductionResult:
@@ -975,8 +994,9 @@ def reduce_model(model, orders, *, weight="paper", omega=None, d2c="auto", num_o
 
     Parameters
     ----------
-    model : control.StateSpace or control.TransferFunction
-        Continuous or discrete, any order; not modified.
+    model : control.StateSpace, control.TransferFunction or control.FrequencyResponseData
+        Continuous or discrete, any order; not modified.  Frequency-response data are fitted on their own
+        frequencies (*omega* must then be None; ``original_order`` is reported as 0).
     orders : int, array of int (n_outputs, n_inputs), or "auto"
         Denominator degree of each reduced element (see :func:`fit_frequency_response`).  A transfer-function
         element cannot be "reduced" to more than its own order, nor a state-space model to more than its number of
@@ -1002,9 +1022,13 @@ def reduce_model(model, orders, *, weight="paper", omega=None, d2c="auto", num_o
     >>> res.max_rel_error < 1e-8
     True
     """
+    if isinstance(model, control.FrequencyResponseData):
+        return _reduce_frd(model, orders, weight=weight, omega=omega, d2c=d2c, num_orders=num_orders,
+                           common_denominator=common_denominator, stable=stable, fixed_zeros=fixed_zeros,
+                           max_order=max_order, tol=tol, refine=refine)
     if not isinstance(model, (control.StateSpace, control.TransferFunction)):
-        raise TypeError(f"model must be a python-control StateSpace or TransferFunction, got "
-                        f"{type(model).__name__}")
+        raise TypeError(f"model must be a python-control StateSpace, TransferFunction or FrequencyResponseData, "
+                        f"got {type(model).__name__}")
     ny, nu = model.noutputs, model.ninputs
     total = _model_order(model)
     if not isinstance(orders, str):

@@ -287,7 +287,7 @@ def test_summary_dataframe_and_plot():
 
     res = sysid.reduce_model(paper.plant(), 3, omega=W200)
     text = res.summary()
-    assert "x_MeAc <- reflux_ratio" in text and "continuous model of order 3" in text
+    assert "x_MeAc <- reflux_ratio" in text and "a continuous model of order 3" in text
     assert "(s - 0.0105)" in text
     df = res.to_dataframe()
     assert list(df["output"]) == ["x_MeAc", "x_MeAc", "x_H2O", "x_H2O"]
@@ -417,3 +417,19 @@ def test_fit_is_equivariant_in_response_gain_and_weight_scale(gain, logw):
     np.testing.assert_allclose(res.model.den[0][0], ref.model.den[0][0], rtol=1e-6)
     np.testing.assert_allclose(res.model.num[0][0], gain * ref.model.num[0][0], rtol=1e-6)
     np.testing.assert_allclose(res.rel_error, ref.rel_error, rtol=1e-6)
+
+
+def test_frequency_response_data_are_fitted_on_their_own_frequencies():
+    """python-control has no fitfrd (its issue 550): reduce_model takes FrequencyResponseData."""
+    G = paper.plant()
+    frd = control.frd(G, W200)
+    res = sysid.reduce_model(frd, 3, fixed_zeros=[0.0105])
+    np.testing.assert_array_equal(res.omega, W200)
+    assert rel_coef_error(res.model, eq19_coefficients()) <= 1e-6
+    assert "frequency-response data" in res.summary()
+    with pytest.raises(ValueError, match="own frequencies"):
+        sysid.reduce_model(frd, 3, omega=W200)
+    A0 = np.array(control.ss([[-1.0]], [[1.0]], [[1.0]], [[0.0]]).A)
+    Gss = control.ss(A0, [[1.0]], [[1.0]], [[0.0]])
+    sysid.reduce_model(Gss, 1)
+    np.testing.assert_array_equal(Gss.A, A0)            # the caller's model is left alone
