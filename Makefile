@@ -15,11 +15,14 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python scripts/demo.py
 
+# one BLAS thread per process: the suite runs on 2 shared cores, where BLAS threads only oversubscribe
+TESTENV := MPLBACKEND=Agg OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1
+
 test: $(STAMP)
-	MPLBACKEND=Agg $(BIN)/python -m pytest -q -ra
+	$(TESTENV) $(BIN)/python -m pytest -q -ra
 
 test-fast: $(STAMP)
-	MPLBACKEND=Agg $(BIN)/python -m pytest -q -m "not slow"
+	$(TESTENV) $(BIN)/python -m pytest -q -m "not slow"
 
 bench: $(STAMP)
 	for f in scripts/bench/*.py; do MPLBACKEND=Agg $(BIN)/python $$f || exit 1; done

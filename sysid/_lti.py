@@ -6,13 +6,31 @@ Frequency responses are returned as ``(n_omega, n_outputs, n_inputs)`` complex a
 """
 from __future__ import annotations
 
+import copyreg
+
 import numpy as np
 import control
 import scipy.linalg
+import scipy.signal
 
 from ._util import check_finite_array
 
 __all__ = ["freqresp", "simulate", "as_statespace", "is_discrete", "io_names"]
+
+
+def _rebuild_statespace(A, B, C, D, dt, inputs, outputs, states, name):
+    return control.ss(A, B, C, D, dt, inputs=inputs, outputs=outputs, states=states, name=name)
+
+
+def _reduce_statespace(sys):
+    return (_rebuild_statespace, (np.asarray(sys.A), np.asarray(sys.B), np.asarray(sys.C), np.asarray(sys.D),
+                                  sys.dt, list(sys.input_labels), list(sys.output_labels), list(sys.state_labels),
+                                  sys.name))
+
+
+# python-control 0.10's StateSpace keeps a lambda and cannot be pickled; results and models must travel to Dask
+# workers, so register a reducer that rebuilds the model from its matrices, dt and signal names.
+copyreg.pickle(control.StateSpace, _reduce_statespace)
 
 
 def is_discrete(sys) -> bool:
@@ -26,9 +44,64 @@ def as_statespace(sys) -> control.StateSpace:
     if isinstance(sys, control.StateSpace):
         return sys
     if isinstance(sys, control.TransferFunction):
-        ss = control.tf2ss(sys, inputs=sys.input_labels, outputs=sys.output_labels)
-        return ss
+        return _tf_to_block_ss(sys)
     raise TypeError(f"model must be a python-control StateSpace or TransferFunction, got {type(sys).__name__}")
+
+
+def _siso_ss(num, den):
+    """Controllable-form realisation of num/den in the frequency-scaled variable s/w0 (w0 = geometric mean of the
+    pole magnitudes), mapped back: process-model coefficients span many decades and the plain companion form of
+    them loses digits."""
+    num = np.trim_zeros(np.atleast_1d(np.asarray(num, float)), "f")
+    den = np.trim_zeros(np.atleast_1d(np.asarray(den, float)), "f")
+    if num.size == 0:
+        num = np.zeros(1)
+    if len(num) > len(den):
+        raise ValueError("as_statespace: improper transfer function element (numerator degree above denominator)")
+    n = len(den) - 1
+    if n == 0:
+        return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[num[-1] / den[0]]])
+    roots = np.roots(den)
+    mags = np.abs(roots[roots != 0])
+    w0 = float(np.exp(np.mean(np.log(mags)))) if mags.size else 1.0
+    k = np.arange(n, -1, -1)
+    den_s = den * w0 ** k
+    num_full = np.concatenate([np.zeros(len(den) - len(num)), num])
+    num_s = np.trim_zeros(num_full * w0 ** k, "f")
+    if num_s.size == 0:
+        num_s = np.zeros(1)
+    a, b, c, d = scipy.signal.tf2ss(num_s / den_s[0], den_s / den_s[0])
+    return w0 * a, w0 * b, c, d
+
+
+def _tf_to_block_ss(sys: "control.TransferFunction") -> "control.StateSpace":
+    """Exact (not minimal) state space of a MIMO transfer function: one realisation per element, stacked.
+
+    slycot's minimal MIMO conversion (``control.tf2ss``) drifts by ~1e-4 relative for 7th-order process elements;
+    the block form keeps the response exact (the column plant's 2x2 eq. (19) gives 12 states, as the paper counts).
+    """
+    ny, nu = sys.noutputs, sys.ninputs
+    blocks = []
+    D = np.zeros((ny, nu))
+    for i in range(ny):
+        for j in range(nu):
+            a, b, c, d = _siso_ss(sys.num[i][j], sys.den[i][j])
+            D[i, j] = d[0, 0]
+            if a.shape[0]:
+                blocks.append((i, j, a, b, c))
+    n = sum(blk[2].shape[0] for blk in blocks)
+    A = np.zeros((n, n))
+    B = np.zeros((n, nu))
+    C = np.zeros((ny, n))
+    pos = 0
+    for i, j, a, b, c in blocks:
+        m = a.shape[0]
+        A[pos:pos + m, pos:pos + m] = a
+        B[pos:pos + m, j] = b[:, 0]
+        C[i, pos:pos + m] = c[0]
+        pos += m
+    return control.ss(A, B, C, D, sys.dt, inputs=list(sys.input_labels), outputs=list(sys.output_labels),
+                      name=sys.name)
 
 
 def io_names(sys) -> tuple[list[str], list[str]]:
