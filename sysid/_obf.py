@@ -624,7 +624,7 @@ def _add_pole(layout, alpha, j: int, rate: float):
 
 
 def _grow_poles(prob: _Problem, weights, *, n_max, fixed_orders=None, min_rate, criterion="bic",
-                n_grid: int = 9, patience: int = 2, max_iter: int = 6):
+                n_grid: int = 9, patience: int = 2, max_iter: int = 4, n_start: int = 1):
     """Stage-wise pole search: start with one pole per input, then repeatedly add the (input, rate) that lowers
     the projected output-error cost most (grid over rates), refining all poles by variable projection after each
     addition.  Returns the list of stage results (layout, alpha, fit, cost, orders)."""
@@ -668,7 +668,8 @@ def _grow_poles(prob: _Problem, weights, *, n_max, fixed_orders=None, min_rate, 
         if not cand:
             break
         layout, alpha, fit, secs, info = _add_and_refine(prob, layout, alpha, weights, cand, rates,
-                                                         min_rate=min_rate, max_iter=max_iter)
+                                                         min_rate=min_rate, max_iter=max_iter, n_start=n_start,
+                                                         truncation_start=n_start > 1)
         stages.append(dict(layout=layout, alpha=alpha, cost=info["cost"][-1], n_iter=info["n_iter"]))
         if target is None:
             crit = _criterion_value(prob, stages[-1], weights, criterion)
@@ -698,7 +699,7 @@ def _subproblem(prob: _Problem, n_rows: int) -> _Problem:
     return _Problem(us, prob.Y[:pos], prob.delays, nuis, prob.keep[:pos])
 
 
-def _best_new_pole(prob: _Problem, layout, alpha, weights, cand, rates, *, top: int = 1):
+def _best_new_pole(prob: _Problem, layout, alpha, weights, cand, rates, *, top: int | None = None):
     """(input, rate) of the real pole whose basis function, appended to the cascade of that input, lowers the
     weighted projected cost most.  Appending a pole keeps the existing basis functions (Takenaka-Malmquist
     cascade), so each candidate is a rank-one update: decrease = sum_i w_i^2 (r_i^T phi)^2 / |phi|^2 with phi the
@@ -728,14 +729,14 @@ def _best_new_pole(prob: _Problem, layout, alpha, weights, cand, rates, *, top: 
         if gain[k] > best[0]:
             best = (gain[k], j, rates[k])
         scored += [(float(gv), j, float(c)) for gv, c in zip(gain, rates)]
-    if top > 1:
+    if top is not None:
         scored.sort(key=lambda t: -t[0])
         return [(j, c) for _, j, c in scored[:top]]
     return best[1], best[2]
 
 
 def _add_and_refine(prob: _Problem, layout, alpha, weights, cand, rates, *, min_rate, max_iter, n_start=3,
-                    tol=1e-6):
+                    tol=1e-6, truncation_start: bool = True):
     """Add one pole (to one of the inputs in *cand*) and refine all poles, from several starts: the *n_start*
     best (input, rate) candidates of the rank-one screening, each either merged with a first-order group of that
     input (so that the pair may turn complex) or as a group of its own; the start with the lowest cost after a
@@ -754,7 +755,7 @@ def _add_and_refine(prob: _Problem, layout, alpha, weights, cand, rates, *, min_
     secs = _layout_sections(layout, alpha)
     n_keep = int(prob.keep.sum())
     pos = np.cumsum([0] + [sum(k) for k in layout])
-    for j in cand:
+    for j in (cand if truncation_start else []):
         cur = _poles_from_groups(layout[j], alpha[pos[j]:pos[j + 1]]) if layout[j] else np.zeros(0, complex)
         secs_j = list(secs)
         secs_j[j] = _sections(np.concatenate([cur, _dense_poles(n_keep, 10, c_min=1.5 * min_rate)]))
@@ -775,6 +776,9 @@ def _add_and_refine(prob: _Problem, layout, alpha, weights, cand, rates, *, min_
             pass
     best = None
     n_iter = 0
+    if len(starts) == 1:
+        best = (None, starts[0][0], starts[0][1])
+        starts = []
     for lay, al in starts:
         a2, _, _, info = _refine_poles(prob, lay, al, weights, max_iter=3, tol=tol, min_rate=min_rate)
         n_iter += info["n_iter"]
@@ -1099,7 +1103,8 @@ def estimate_obf(data, *, poles=None, n_poles=None, n_repeat: int = 1, delays=No
                                                tol=1e-9, min_rate=min_rate)
         n_iter_total = int(info["n_iter"] + sum(s["n_iter"] for s in stages))
         extended = []
-        if sub is not prob and fixed_orders is None:
+        extend = False
+        if extend and sub is not prob and fixed_orders is None:
             cur = dict(layout=layout, alpha=alpha, cost=info["cost"][-1])
             crit_cur = _criterion_value(prob, cur, weights, criterion)
             while True:

@@ -211,7 +211,7 @@ def _bench_data(N, seed):
 
     Gd = control.sample_system(control.ss(paper.plant()), 60.0, method="zoh")
     rng = np.random.default_rng(seed)
-    u = np.repeat(rng.choice([-1.0, 1.0], size=(N // 5 + 1, 2)), 5, axis=0)[:N]
+    u = np.repeat(rng.choice([-1.0, 1.0], size=(-(-N // 5), 2)), 5, axis=0)[:N]
     y0 = sysid._lti.simulate(Gd, u)
     y = y0 + rng.standard_normal(y0.shape) * (0.1 * y0.std(axis=0))
     return u, y, Gd
