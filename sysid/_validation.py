@@ -12,8 +12,8 @@ The two standard checks of an identified model, in the sense of MATLAB's ``compa
 Both accept any python-control model (``StateSpace``/``TransferFunction``, sampled or continuous; a continuous model
 is discretised with a zero-order hold at the data's ``dt``) or an estimation result exposing ``.model``; and one
 :class:`~sysid.IOData` or a list of experiments.  Channels are matched by name when the model carries names (not
-python-control's default ``u[0]``, ``y[0]``) and the data's names are not the default ``u1``, ``y1``; otherwise
-by position.  A name missing on either side, a different channel count or a sampled model with another ``dt``
+python-control's default ``u[0], u[1], ...``, ``y[0], ...``) and the data's names are not IOData's default
+``u1, u2, ...``, ``y1, ...``; otherwise by position.  A name missing on either side, a different channel count or a sampled model with another ``dt``
 raises ``ValueError``.
 
 **Output-error models.**  The models of this toolbox (GOBF) are output-error models: their one-step predictor is
@@ -23,7 +23,6 @@ coloured process noise makes it fail even when ``G`` is exact.  The cross-correl
 """
 from __future__ import annotations
 
-import re
 from typing import Sequence
 
 import control
@@ -39,8 +38,6 @@ from ._util import check_choice, check_int, describe
 
 __all__ = ["compare", "residual_tests", "CompareResult", "ResidualTestResult"]
 
-_PC_DEFAULT = re.compile(r"^[uy]\[\d+\]$")
-_IO_DEFAULT = re.compile(r"^[uy]\d+$")
 _TIME_UNITS = {"s": 1.0, "min": 60.0, "h": 3600.0}
 
 
@@ -72,8 +69,11 @@ def _discrete_for(model, dt: float) -> control.StateSpace:
 def _match_channels(model_ss, exp: IOData, arg: str = "data"):
     """Indices (input columns, output columns) of the data in the model's channel order."""
     m_in, m_out = io_names(model_ss)
-    by_name = not (all(_PC_DEFAULT.match(s) for s in m_in + m_out)
-                   or all(_IO_DEFAULT.match(s) for s in exp.inputs + exp.outputs))
+    model_default = (m_in == [f"u[{k}]" for k in range(len(m_in))]
+                     and m_out == [f"y[{k}]" for k in range(len(m_out))])
+    data_default = (exp.inputs == [f"u{k + 1}" for k in range(exp.n_inputs)]
+                    and exp.outputs == [f"y{k + 1}" for k in range(exp.n_outputs)])
+    by_name = not (model_default or data_default)
     result = []
     for kind, mnames, dnames in (("input", m_in, exp.inputs), ("output", m_out, exp.outputs)):
         if by_name:
@@ -647,23 +647,27 @@ def _ar_whitener(series: Sequence[np.ndarray], p_max: int) -> np.ndarray:
     """Coefficients ``[1, -a_1, ..., -a_p]`` of the AR whitening filter of the pooled *series*, order by AIC.
 
     Least squares on the rows ``t >= p_max`` of every experiment (the same rows for every candidate order, so that
-    the AIC values compare), Akaike's criterion ``N log sigma^2 + 2 p``.
+    the AIC values compare), Akaike's criterion ``N log sigma^2 + 2 p``.  One QR factorisation of the lag matrix
+    gives the residual of every nested order.
     """
     rows = [x for x in series if len(x) > p_max + 1]
     if not rows or p_max < 1:
         return np.ones(1)
     Y = np.concatenate([x[p_max:] for x in rows])
+    X = np.vstack([_lagged(x, range(1, p_max + 1), p_max) for x in rows])
     n = len(Y)
-    best = (n * np.log(max(float(Y @ Y) / n, 1e-300)), np.ones(1))
-    Xfull = np.vstack([_lagged(x, range(1, p_max + 1), p_max) for x in rows])
-    for p in range(1, p_max + 1):
-        X = Xfull[:, :p]
-        a, *_ = np.linalg.lstsq(X, Y, rcond=None)
-        r = Y - X @ a
-        aic = n * np.log(max(float(r @ r) / n, 1e-300)) + 2 * p
-        if aic < best[0]:
-            best = (aic, np.r_[1.0, -a])
-    return best[1]
+    Q, R = scipy.linalg.qr(X, mode="economic")
+    qy = Q.T @ Y
+    diag = np.abs(np.diag(R))
+    ok = diag > 1e-10 * max(diag.max(), 1e-300)
+    usable = int(np.argmin(ok)) if not ok.all() else p_max  # nested orders up to the first dependent lag
+    rss = float(Y @ Y) - np.concatenate([[0.0], np.cumsum(qy[:usable] ** 2)])
+    aic = n * np.log(np.maximum(rss, 1e-300 * max(float(Y @ Y), 1e-300)) / n) + 2 * np.arange(usable + 1)
+    p = int(np.argmin(aic))
+    if p == 0:
+        return np.ones(1)
+    a = scipy.linalg.solve_triangular(R[:p, :p], qy[:p])
+    return np.r_[1.0, -a]
 
 
 def _independence_stat(e_list: Sequence[np.ndarray], u_list: Sequence[np.ndarray], lags: int) -> float:
@@ -681,6 +685,12 @@ def _independence_stat(e_list: Sequence[np.ndarray], u_list: Sequence[np.ndarray
     yy = float(Y @ Y)
     if yy <= 0:
         return 0.0
-    b, *_ = np.linalg.lstsq(X, Y, rcond=None)
-    fit = X @ b
-    return len(Y) * float(fit @ fit) / yy
+    Q, R = scipy.linalg.qr(X, mode="economic", pivoting=False)
+    diag = np.abs(np.diag(R))
+    if np.all(diag > 1e-10 * max(diag.max(), 1e-300)):
+        proj = float(np.sum((Q.T @ Y) ** 2))
+    else:  # (nearly) collinear lags: least squares with rank determination
+        b, *_ = np.linalg.lstsq(X, Y, rcond=None)
+        fit = X @ b
+        proj = float(fit @ fit)
+    return len(Y) * proj / yy
