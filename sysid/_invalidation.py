@@ -69,7 +69,7 @@ from ._errors import SolverError
 from ._lti import as_statespace, freqresp, is_discrete, simulate
 from ._util import check_choice, check_finite_array, check_int, check_nonnegative, check_positive
 
-__all__ = ["invalidate", "invalidation_curve", "InvalidationResult", "InvalidationCurve",
+__all__ = ["invalidate", "invalidation_curve", "frequency_bounds", "FrequencyBounds", "InvalidationResult", "InvalidationCurve",
            "ConsistencyCertificate", "InvalidationWitness", "FrequencyBounds"]
 
 _RELAX = 1.6
@@ -453,7 +453,8 @@ def _admm(op: _Operator, v, alpha, K, max_iter, tol, state=None):
     """min_h max_k sigma_max(DFT_K h) s.t. ||v - Z h|| <= alpha (scaled units); returns (x, iters, state)."""
     N, p, q = op.N, op.p, op.q
     L = K - N + 1
-    alpha_run = alpha * (1 - 1e-4)
+    margin = 1e-4
+    alpha_run = alpha * (1 - margin)
     if state is None:
         g = np.zeros((K, p, q))
         d = np.zeros_like(v)
@@ -501,8 +502,13 @@ def _admm(op: _Operator, v, alpha, K, max_iter, tol, state=None):
             if it % 50 == 0:
                 gam = _circ_norm_bound(Ex, K)
                 feas = np.linalg.norm(v - Zx) <= alpha * (1 + 1e-12) + 1e-13 * np.linalg.norm(v)
-                if feas and pri < tol * scale and dua < tol * scale and abs(gam - last) <= tol * gscale:
+                settled = pri < tol * scale and dua < tol * scale and abs(gam - last) <= tol * gscale
+                if settled and feas:
                     break
+                if settled and margin < 0.05:
+                    # converged to the tolerance but the noise is just outside the ball: aim a little inside
+                    margin = min(4.0 * margin, 0.05)
+                    alpha_run = alpha * (1 - margin)
                 last = gam
     return x, it, (g, d, u1, u2, rho)
 
@@ -605,3 +611,154 @@ def invalidation_curve(model, data, noise_bounds, *, structure: str = "output-mu
                                            max_iter=max_iter, state=state)
         low[i] = min(_lower_bound(v, z, float(a[i]), cG)[0], gam[i])
     return InvalidationCurve(noise_bounds=a, gamma_min=gam, gamma_lower=low, structure=structure)
+
+
+# --------------------------------------------------------------------------------------------------- frequency
+@dataclass(frozen=True)
+class FrequencyBounds:
+    """A frequency-dependent uncertainty bound ``l(omega)`` from data or from confidence regions.
+
+    ``bound`` is NaN where the method has no information (e.g. below the record's lowest DFT bin).
+    """
+
+    omega: np.ndarray
+    bound: np.ndarray
+    method: str
+    structure: str
+    noise_bound: float
+    details: pd.DataFrame = field(repr=False)
+
+    def summary(self) -> str:
+        ok = np.isfinite(self.bound)
+        rng_ = (f"{np.nanmin(self.bound):.4g}..{np.nanmax(self.bound):.4g}" if ok.any() else "no information")
+        return (f"frequency-dependent {self.structure} bound ({self.method}), {ok.sum()}/{self.omega.size} "
+                f"frequencies with information, l(omega) in {rng_}, noise bound {self.noise_bound:.4g}")
+
+    def to_dataframe(self) -> pd.DataFrame:
+        return pd.DataFrame({"omega": self.omega, "bound": self.bound})
+
+    def plot(self, ax=None):
+        import matplotlib.pyplot as plt
+
+        if ax is None:
+            _, ax = plt.subplots()
+        lines = ax.loglog(self.omega, self.bound, "o-", ms=3, label=f"l(omega), {self.method}")
+        ax.set_xlabel("frequency [rad/s]")
+        ax.set_ylabel("uncertainty bound")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend()
+        return lines
+
+
+def _band_edges(omega):
+    lw = np.log(omega)
+    mid = 0.5 * (lw[1:] + lw[:-1])
+    edges = np.concatenate([[lw[0] - (mid[0] - lw[0]) if omega.size > 1 else lw[0] - 0.5], mid,
+                            [lw[-1] + (lw[-1] - mid[-1]) if omega.size > 1 else lw[-1] + 0.5]])
+    return np.exp(edges)
+
+
+def frequency_bounds(model, data=None, *, omega=None, method: str = "smith-doyle",
+                     structure: str = "output-multiplicative", noise_bound=0.0, estimate=None, level: float = 0.95,
+                     n_bands: int = 6, tol: float = 1e-4, max_iter: int = 20000) -> FrequencyBounds:
+    """Frequency-dependent uncertainty bound from the data, or from the estimator's confidence regions.
+
+    Parameters
+    ----------
+    model : LTI
+        Nominal model (sampled at ``data.dt`` or continuous).  With ``method="confidence"`` it may be None when
+        *estimate* is given (its own response is then the nominal one).
+    data : IOData
+        One experiment (not used by ``"confidence"``).
+    omega : array_like, optional
+        Frequencies [rad/s] of the result (default: 40 log-spaced points up to 0.8 Nyquist).
+    method : {"smith-doyle", "bands", "confidence"}
+        * ``"smith-doyle"`` (Smith & Doyle 1992): Hann-windowed DFTs ``Y_k, U_k``; per bin the smallest
+          ``||Delta_k||`` with ``Y_k - G_k U_k - D_k = Delta_k Z_k`` (``Z_k = G_k U_k`` output-multiplicative,
+          ``U_k`` additive), i.e. ``max(0, ||V_k|| - alpha_k) / ||Z_k||`` (minimum-norm rank-one ``Delta_k``
+          for one experiment); ``alpha_k = noise_bound * sqrt(sum w_t^2 / N)`` is the per-bin magnitude of white
+          noise with ``||d||_2 = noise_bound``.  The bound at ``omega_b`` is the largest bin value in the band
+          around it.  Ignores causality and leakage (method.md §5), so it is an estimate, not a certificate.
+        * ``"bands"``: band-wise Poolla invalidation: ``v`` and ``z`` pass through the same causal Butterworth
+          band-pass ``F_b`` (which commutes with LTI ``Delta``; ``||F_b d|| <= ||d||``) and ``gamma_b`` is the
+          certified ``gamma_min`` of the filtered record, at the band centres (*n_bands* bands).
+        * ``"confidence"``: from ``estimate.frequency_response(omega, level=level)`` (the GOBF result's
+          covariance of ``(Re G_ij, Im G_ij)``): radius ``r_ij = q sqrt(lambda_max(cov_ij))`` per element
+          (``q`` the ``chi2(2)`` quantile at *level*), ``l = ||R||_F / sigma_min(G)`` (output-multiplicative)
+          or ``||R||_F`` (additive).
+    noise_bound : float
+        ``||d||_2`` over the record (>= 0).
+    """
+    method = check_choice("method", method, ("smith-doyle", "bands", "confidence"))
+    structure = check_choice("structure", structure, ("output-multiplicative", "additive"))
+    alpha = check_nonnegative("noise_bound", noise_bound)
+    if method == "confidence":
+        if estimate is None or not hasattr(estimate, "frequency_response"):
+            raise ValueError("method='confidence' needs estimate=<estimation result with .frequency_response(omega)>")
+        if omega is None:
+            raise ValueError("method='confidence' needs omega")
+        w = check_finite_array("omega", omega, ndim=1)
+        fr = estimate.frequency_response(w, level=level)
+        Gr = np.asarray(fr.response)
+        cov = np.asarray(fr.cov)
+        from scipy.stats import chi2
+
+        q = math.sqrt(chi2.ppf(level, 2))
+        lam = np.linalg.eigvalsh(cov)[..., -1]
+        R = q * np.sqrt(np.maximum(lam, 0.0))
+        Rn = np.sqrt(np.sum(R ** 2, axis=(1, 2)))
+        if model is not None:
+            Gr = freqresp(model, w)
+        if structure == "output-multiplicative":
+            smin = np.linalg.svd(Gr, compute_uv=False)[:, -1]
+            b = Rn / np.maximum(smin, 1e-300)
+        else:
+            b = Rn
+        return FrequencyBounds(omega=w, bound=b, method=method, structure=structure, noise_bound=alpha,
+                               details=pd.DataFrame({"omega": w, "radius_F": Rn}))
+    if data is None:
+        raise ValueError(f"method={method!r} needs data")
+    v, z, p, _, _, N = _problem(model, data, structure, None)
+    exp0 = as_experiments(data)[0]
+    dt = exp0.dt
+    nyq = math.pi / dt
+    wlow = 2 * math.pi / (N * dt)
+    if omega is None:
+        w = np.logspace(math.log10(2 * wlow), math.log10(0.8 * nyq), 40)
+    else:
+        w = check_finite_array("omega", omega, ndim=1)
+        if np.any(w <= 0):
+            raise ValueError("omega must be > 0 rad/s")
+    if method == "smith-doyle":
+        win = np.hanning(N)
+        V = np.fft.rfft(v * win[:, None], axis=0)
+        Z = np.fft.rfft(z * win[:, None], axis=0)
+        wk = 2 * math.pi * np.fft.rfftfreq(N, dt)
+        ak = alpha * math.sqrt(np.sum(win ** 2) / N)
+        nz = np.linalg.norm(Z, axis=1)
+        gk = np.where(nz > 0, np.maximum(np.linalg.norm(V, axis=1) - ak, 0.0) / np.maximum(nz, 1e-300), np.nan)
+        edges = _band_edges(w)
+        b = np.full(w.size, np.nan)
+        for i in range(w.size):
+            sel = (wk >= edges[i]) & (wk < edges[i + 1]) & (wk > 0) & np.isfinite(gk)
+            if sel.any():
+                b[i] = np.max(gk[sel])
+        return FrequencyBounds(omega=w, bound=b, method=method, structure=structure, noise_bound=alpha,
+                               details=pd.DataFrame({"omega_bin": wk, "gamma_bin": gk}))
+    import scipy.signal
+
+    n_bands = check_int("n_bands", n_bands, minimum=1)
+    e = np.geomspace(2 * wlow, 0.9 * nyq, n_bands + 1)
+    centres = np.sqrt(e[:-1] * e[1:])
+    gam = np.empty(n_bands)
+    low = np.empty(n_bands)
+    for b_ in range(n_bands):
+        sos = scipy.signal.butter(2, [e[b_], e[b_ + 1]], btype="bandpass", output="sos", fs=2 * math.pi / dt)
+        vb = scipy.signal.sosfilt(sos, v, axis=0)
+        zb = scipy.signal.sosfilt(sos, z, axis=0)
+        gam[b_] = _solve(vb, zb, p, None, 1.0, alpha, n_fft=None, tol=tol, max_iter=max_iter)[0]
+        low[b_] = min(_lower_bound(vb, zb, alpha, 1.0)[0], gam[b_])
+    b = np.interp(np.log(w), np.log(centres), gam)
+    return FrequencyBounds(omega=w, bound=b, method=method, structure=structure, noise_bound=alpha,
+                           details=pd.DataFrame({"band_low": e[:-1], "band_high": e[1:], "centre": centres,
+                                                 "gamma_min": gam, "gamma_lower": low}))

@@ -1,0 +1,195 @@
+"""Tests of sysid.invalidate / invalidation_curve / frequency_bounds (issue 7).
+
+Reference numbers come from outside the solver: the true perturbation used to make the data (an all-pass of
+gain 0.3, so gamma_min <= 0.3 by construction), and an independent dense cvxpy SDP
+(min ||T_h||_2 s.t. ||v - T_z h||_2 <= alpha) on a small record.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.linalg
+import scipy.signal
+import control
+from hypothesis import given, settings, strategies as st
+
+import sysid
+from sysid import IOData, SolverError
+
+B_G, A_G = [0.0, 0.1, 0.05], [1.0, -1.3, 0.45]
+
+
+def gbn(n, p_sw, rng):
+    flips = rng.random(n) < p_sw
+    flips[0] = False
+    return np.where(np.cumsum(flips) % 2 == 0, 1.0, -1.0)
+
+
+def siso_case(n, seed=0, gain=0.3, rel_noise=1e-3):
+    rng = np.random.default_rng(seed)
+    u = gbn(n, 0.1, rng)
+    z = scipy.signal.lfilter(B_G, A_G, u)
+    y = z + gain * scipy.signal.lfilter([-0.5, 1.0], [1.0, -0.5], z)      # Delta = 0.3 * all-pass
+    e = rng.standard_normal(n)
+    alpha = rel_noise * np.linalg.norm(y)
+    y = y + e * (alpha / np.linalg.norm(e))
+    return control.tf(B_G, A_G, 1.0), IOData(y, u, 1.0), alpha
+
+
+def dense_sdp(model, data, alpha):
+    """Independent reference: the SDP of the issue, written densely in cvxpy."""
+    cp = pytest.importorskip("cvxpy")
+    u = np.asarray(data.u)[:, 0]
+    z = scipy.signal.lfilter(B_G, A_G, u)
+    v = np.asarray(data.y)[:, 0] - z
+    n = len(v)
+    Tz = scipy.linalg.toeplitz(z, np.zeros(n))
+    h = cp.Variable(n)
+    Th = sum(h[k] * np.eye(n, k=-k) for k in range(n))
+    prob = cp.Problem(cp.Minimize(cp.sigma_max(Th)), [cp.norm(v - Tz @ h) <= alpha])
+    prob.solve(solver=cp.CLARABEL)
+    assert prob.status == "optimal"
+    return prob.value
+
+
+@pytest.mark.slow
+def test_gain_03_allpass_n1000():
+    G, data, alpha = siso_case(1000)
+    r = sysid.invalidate(G, data, noise_bound=alpha, tol=1e-3)
+    assert 0.27 <= r.gamma_min <= 0.3003
+    assert r.gamma_lower <= r.gamma_min
+    assert r.gamma_lower > 0.27          # the certified bracket is tight here
+    assert r.consistent(0.3003) is True
+    assert r.consistent(0.2) is False
+
+
+def test_certificate_reproduces_data():
+    G, data, alpha = siso_case(120, seed=3)
+    r = sysid.invalidate(G, data, noise_bound=alpha, tol=1e-3)
+    c = r.certificate()
+    h = c.markov[:, 0, 0]
+    u = np.asarray(data.u)[:, 0]
+    z = scipy.signal.lfilter(B_G, A_G, u)
+    v = np.asarray(data.y)[:, 0] - z
+    # Delta z + d = y - G u on the record, with ||d|| <= alpha
+    np.testing.assert_allclose(np.convolve(h[:120], z)[:120] + c.noise[:, 0], v, atol=1e-9 * np.linalg.norm(v))
+    assert np.linalg.norm(c.noise) <= alpha * (1 + 1e-9)
+    # ||T_h|| (dense) is below the certified gamma
+    Th = scipy.linalg.toeplitz(h[:120], np.zeros(120))
+    assert np.linalg.norm(Th, 2) <= c.gamma * (1 + 1e-12)
+    assert abs(c.gamma - r.gamma_min) < 1e-15
+    w = r.certificate(0.5 * r.gamma_lower)
+    assert isinstance(w, sysid.InvalidationWitness)
+    with pytest.raises(ValueError):
+        r.certificate(0.5 * (r.gamma_lower + r.gamma_min)) if r.gamma_lower < r.gamma_min else (_ for _ in ()).throw(
+            ValueError("closed bracket"))
+
+
+def test_witness_is_a_valid_lower_bound():
+    """The witness inequality checked densely: for all d with ||d|| <= alpha, ||T_{v-d} x|| >= g ||T_z x||."""
+    G, data, alpha = siso_case(80, seed=5)
+    r = sysid.invalidate(G, data, noise_bound=alpha, tol=1e-3)
+    x = r.witness_.x
+    u = np.asarray(data.u)[:, 0]
+    z = scipy.signal.lfilter(B_G, A_G, u)
+    v = np.asarray(data.y)[:, 0] - z
+    Tx = scipy.linalg.toeplitz(x, np.zeros(80))
+    # worst d: the exact minimum of ||T_v x - T_x d|| over the ball is >= ||T_v x|| - alpha ||T_x||
+    lhs = np.linalg.norm(Tx @ v) - alpha * np.linalg.norm(Tx, 2)
+    rhs = r.gamma_lower * np.linalg.norm(Tx @ z)
+    assert lhs >= rhs * (1 - 1e-9)
+
+
+def test_true_model_gives_small_gamma():
+    rng = np.random.default_rng(7)
+    n = 300
+    u = gbn(n, 0.1, rng)
+    y0 = scipy.signal.lfilter(B_G, A_G, u)
+    e = rng.standard_normal(n)
+    alpha = 1e-3 * np.linalg.norm(y0)
+    y = y0 + 0.9 * alpha * e / np.linalg.norm(e)            # noise inside the bound
+    r = sysid.invalidate(control.tf(B_G, A_G, 1.0), IOData(y, u, 1.0), noise_bound=alpha, tol=1e-3)
+    assert r.gamma_min <= 0.01
+
+
+@pytest.mark.slow
+def test_agrees_with_dense_sdp_n40():
+    G, data, alpha = siso_case(40, seed=11)
+    ref = dense_sdp(G, data, alpha)
+    r = sysid.invalidate(G, data, noise_bound=alpha, tol=1e-5)
+    assert abs(r.gamma_min - ref) <= 1e-3 * ref
+    assert r.gamma_lower <= ref * (1 + 1e-6)
+
+
+@pytest.mark.slow
+def test_mimo_full_block_and_structures():
+    rng = np.random.default_rng(2)
+    n = 60
+    Gd = control.ss(control.tf([[B_G, [0.0, 0.05]], [[0.0, 0.02], B_G]], [[A_G, [1.0, -0.8]], [[1.0, -0.9], A_G]],
+                               1.0))
+    u = np.column_stack([gbn(n, 0.1, rng), gbn(n, 0.1, rng)])
+    yG = sysid._lti.simulate(Gd, u)
+    c, s = np.cos(0.4), np.sin(0.4)
+    Dm = 0.2 * np.array([[c, -s], [s, c]])                      # static full block, ||Delta|| = 0.2
+    y = yG + yG @ Dm.T
+    alpha = 1e-3 * np.linalg.norm(y)
+    data = IOData(y, u, 1.0)
+    r = sysid.invalidate(Gd, data, noise_bound=alpha, tol=1e-3)
+    assert r.gamma_lower <= r.gamma_min <= 0.2 * (1 + 1e-3)
+    assert r.gamma_min > 0.15
+    ra = sysid.invalidate(Gd, data, structure="additive", noise_bound=alpha, tol=1e-3)
+    assert ra.gamma_min > 0 and ra.certificate().markov.shape[1:] == (2, 2)
+    ri = sysid.invalidate(Gd, data[:30], structure="input-multiplicative", noise_bound=alpha, tol=1e-3)
+    assert ri.gamma_lower <= ri.gamma_min
+    assert "output-multiplicative" in r.summary()
+    assert list(r.to_dataframe().columns)[:3] == ["noise_bound", "gamma_min", "gamma_lower"]
+
+
+def test_curve_is_monotone():
+    G, data, alpha = siso_case(100, seed=4)
+    curve = sysid.invalidation_curve(G, data, [alpha, 2 * alpha, 4 * alpha], tol=1e-3)
+    g = curve.gamma_min
+    assert g[0] >= g[1] - 1e-4 and g[1] >= g[2] - 1e-4
+    assert len(curve.to_dataframe()) == 3
+    assert "noise_bound" in curve.summary()
+
+
+def test_bad_input():
+    G, data, alpha = siso_case(50)
+    with pytest.raises(ValueError, match="noise_bound"):
+        sysid.invalidate(G, data, noise_bound=-1.0)
+    with pytest.raises(ValueError, match="inputs"):
+        sysid.invalidate(control.tf([[[1.0], [1.0]]], [[[1.0, -0.5], [1.0, -0.5]]], 1.0), data, noise_bound=alpha)
+    with pytest.raises(ValueError, match="structure"):
+        sysid.invalidate(G, data, structure="multiplicative")
+    with pytest.raises(ValueError, match="dt"):
+        sysid.invalidate(control.tf(B_G, A_G, 2.0), data)
+    with pytest.raises(TypeError):
+        sysid.invalidate(G, data, noise_bond=alpha)
+    with pytest.raises(SolverError, match="status"):
+        sysid.invalidate(G, data, noise_bound=alpha, max_iter=3)
+
+
+@settings(max_examples=5, deadline=None)
+@given(gain=st.floats(0.05, 0.5), seed=st.integers(0, 1000))
+def test_property_true_delta_is_consistent(gain, seed):
+    """The perturbation that made the data is admissible, so gamma_min <= its norm (up to the tolerance)."""
+    G, data, alpha = siso_case(60, seed=seed, gain=gain)
+    r = sysid.invalidate(G, data, noise_bound=alpha, tol=1e-3)
+    assert r.gamma_lower <= r.gamma_min <= gain * (1 + 2e-3)
+
+
+def test_frequency_bounds_smith_doyle_and_bands():
+    G, data, alpha = siso_case(400, seed=9)
+    fb = sysid.frequency_bounds(G, data, noise_bound=alpha)
+    ok = np.isfinite(fb.bound)
+    assert ok.sum() > 10
+    # the all-pass has |Delta| = 0.3 at every frequency: the estimate sits near it where z is excited
+    assert 0.15 < np.nanmedian(fb.bound) < 0.5
+    fbb = sysid.frequency_bounds(G, data, noise_bound=alpha, method="bands", n_bands=3, tol=1e-3)
+    assert np.all(fbb.details["gamma_min"] <= 0.3 * (1 + 2e-3))
+    assert np.all(fbb.details["gamma_min"] > 0.1)
+    with pytest.raises(ValueError, match="estimate"):
+        sysid.frequency_bounds(G, data, method="confidence", omega=[0.1])
+    with pytest.raises(ValueError, match="method"):
+        sysid.frequency_bounds(G, data, method="smithdoyle")
