@@ -36,7 +36,7 @@ import scipy.sparse as sp
 import control
 
 from sysid._errors import SolverError
-from sysid._lti import freqresp
+from ._lti import fresp as freqresp
 from sysid._util import check_choice, check_int, check_nonnegative, check_positive, describe
 
 from ._check import CheckResult, evaluate_loop, plot_steps
@@ -552,6 +552,8 @@ def qparam_design(plant, *, weight=None, basis=None, time_grid=None, freq_grid=N
     H = R11.T @ R11 + rho ** 2 * np.eye(nx)
     H = 0.5 * (H + H.T)
     objective = cp.quad_form(z, cp.psd_wrap(H)) - 2 * (R11.T @ r1) @ z
+    # the same objective up to the constant r1^T r1, as a second-order cone (fallback formulation)
+    objective_soc = cp.sum_squares(R11 @ z - r1) + rho ** 2 * cp.sum_squares(z) - float(r1 @ r1)
     groups = {}
 
     groups["actuator |u| <= u_max"] = []     # filled from the active set at each solve
@@ -594,12 +596,19 @@ def qparam_design(plant, *, weight=None, basis=None, time_grid=None, freq_grid=N
         Em[:, :ny, ny:] = -Tr.imag
         Em[:, ny:, :ny] = Tr.imag
         Em[:, ny:, ny:] = Tr.real
+        if ny == 1:
+            # SISO: sigma_max(T) = |T|, an exact second-order cone (the 2x2 embedding has a repeated
+            # singular value, which interior-point SDP solvers handle badly)
+            Tn = Tr[:, 0, 0, :] / bnd[:, None]
+            ri = np.stack([Tn.real, Tn.imag], axis=1)     # (n_w, 2, nx)
+            return [cp.norm(ri[m] @ z, 2) <= 1.0 for m in range(ws.size)]
+        Em /= bnd[:, None, None, None]                    # normalised: sigma_max(E / c_m) <= 1
         big = Em.reshape(ws.size * 4 * ny * ny, nx) @ z
         cons = []
         n2 = 4 * ny * ny
         for m in range(ws.size):
             E = cp.reshape(big[m * n2:(m + 1) * n2], (2 * ny, 2 * ny), order="C")
-            cons.append(cp.sigma_max(E) <= bnd[m])
+            cons.append(cp.sigma_max(E) <= 1.0)
         return cons
 
     def solve_once():
@@ -612,9 +621,15 @@ def qparam_design(plant, *, weight=None, basis=None, time_grid=None, freq_grid=N
             Cm = np.vstack([cr for cr, _ in cuts])
             cb = np.array([b for _, b in cuts])
             cons.append(Cm @ z <= cb)
-        prob = cp.Problem(cp.Minimize(objective), cons)
         t0 = time.perf_counter()
-        st = _solve(prob, solver, solver_opts)
+        # formulations tried in turn when the interior-point solver hits a numerical error (cond(H) up to
+        # 1/ridge^2): the quadratic form, then the second-order-cone epigraph of the same objective
+        for form, obj in (("quad_form", objective), ("soc", objective_soc)):
+            prob = cp.Problem(cp.Minimize(obj), cons)
+            st = _solve(prob, solver, solver_opts)
+            if not st.startswith("solver_error"):
+                break
+            history.append({"solve": n_solves, "formulation": form, "status": st})
         solve_time += time.perf_counter() - t0
         stats = prob.solver_stats
         history.append({"solve": n_solves, "status": st, "wall": time.perf_counter() - t0,

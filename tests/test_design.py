@@ -1,0 +1,323 @@
+"""Fast tests of the design package: reference checks, affine maps, FOH ISE, small designs, bad inputs."""
+from __future__ import annotations
+
+import json
+import pickle
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.integrate
+import control
+from hypothesis import given, settings, strategies as st
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import sysid  # noqa: E402
+import design  # noqa: E402
+from design import _lti as dl  # noqa: E402
+from design._qparam import QBasis, _column_realisations, _k0_statespace, _q_statespace, affine_maps  # noqa: E402
+from sysid._errors import SolverError  # noqa: E402
+from sysid._lti import freqresp  # noqa: E402
+
+PAPER_NUMBERS = Path("/work/shared/data/paper/column_paper_numbers.json")
+
+
+def _ref():
+    return json.loads(PAPER_NUMBERS.read_text())["reference_checks"]["paper_pi_on_eq19"]
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# design.check against the numbers computed outside this project (column_paper_numbers.json)
+
+@pytest.fixture(scope="module")
+def paper_check():
+    return design.check(sysid.paper.plant(), sysid.paper.pi_controller(), sysid.delay_weight(170, 3),
+                        scaling=sysid.paper.scaling())
+
+
+def test_check_reproduces_paper_reference_numbers(paper_check):
+    ref = _ref()
+    r = paper_check
+    assert r.stable is ref["stable"]
+    assert r.n_unstable_nyquist == 0
+    assert r.poles[0].real == pytest.approx(ref["slowest_pole"], rel=2e-3)
+    assert r.u_peak == pytest.approx(ref["u_peak_scaled"], abs=5e-4)
+    assert r.ise == pytest.approx(ref["ise_weighted"], abs=0.05)
+    assert r.rs_index == pytest.approx(ref["rs_index_delay_only_3rd_order_weight"], abs=5e-4)
+    # method.md §10 (convention B): delay alone tolerated up to about 269 s
+    assert r.delay_tolerated == pytest.approx(269, abs=2)
+    assert r.t.size == 30001 and r.omega.size == 2000
+    assert "scaled" in r.units and "stable: True" in r.summary()
+    df = r.to_dataframe()
+    assert df.shape == (30001, 9)
+
+
+def test_check_convention_A_matches_method_note():
+    # method.md §10, convention A (printed G and K read as scaled): peak |u_s| = 1.20, ISE = 1076, rs 0.843
+    r = design.check(sysid.paper.plant(), sysid.paper.pi_controller(), sysid.delay_weight(170, 3))
+    assert r.u_peak == pytest.approx(1.203, abs=2e-3)
+    assert r.ise == pytest.approx(1076, rel=2e-3)
+    assert r.rs_index == pytest.approx(0.843, abs=2e-3)
+    assert r.units == "as given"
+
+
+def test_check_detects_mixed_convention_C_unstable():
+    # method.md §0: G scaled, K unscaled is unstable with poles at +1.25e-4 +- 0.0101j
+    L, R = sysid.paper.scaling()
+    K = sysid.paper.pi_controller()
+    Ks = dl.scale_controller(dl.to_statespace(K), L, R)          # K unscaled -> Ks = R^-1 K L^-1
+    r = design.check(sysid.paper.plant(), Ks, time_grid=np.linspace(0, 3000, 301))
+    assert not r.stable
+    assert r.spectral_abscissa == pytest.approx(1.25e-4, rel=0.02)
+    assert r.n_unstable_nyquist == 2
+    assert r.delay_tolerated is None
+
+
+def test_check_plot_returns_axes(paper_check):
+    ax = paper_check.plot()
+    assert ax.shape == (4, 2)
+    assert len(ax[0, 0].lines) == 1
+    import matplotlib.pyplot as plt
+    plt.close("all")
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# argument principle against known loops
+
+@pytest.mark.parametrize("k, n_rhp", [(0.5, 0), (-2.0, 1), (-5.0, 1)])
+def test_nyquist_count_siso(k, n_rhp):
+    # G = 1/(s+1), K = k: closed-loop pole at -(1+k)
+    G = control.ss(-1.0, 1.0, 1.0, 0.0)
+    K = control.ss([], [], [], [[k]])
+    assert design.nyquist_count(G, K) == n_rhp
+
+
+def test_nyquist_count_mimo_with_integrators():
+    # diagonal loop of two integrating PI loops, one stable and one unstable
+    G = control.ss(np.diag([-1.0, -2.0]), np.eye(2), np.eye(2), np.zeros((2, 2)))
+    K = design.pi_statespace(np.diag([1.0, -3.0]), np.diag([0.5, 0.1]))
+    A = dl.closed_loop(G, K)[0]
+    n_true = int(np.sum(np.linalg.eigvals(A).real > 0))
+    assert n_true == 2          # s^2 - s + 0.1 in the second loop
+    assert design.nyquist_count(G, K) == n_true
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# FOH ISE: exact integral of the piecewise-linear interpolant
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.floats(-5, 5, allow_nan=False), min_size=2, max_size=25), st.floats(0.1, 20.0))
+def test_foh_ise_equals_integral_of_interpolant(values, h):
+    e = np.array(values)
+    t = h * np.arange(e.size)
+    exact = sum(scipy.integrate.quad(lambda s: np.interp(s, t, e) ** 2, t[k], t[k + 1], epsabs=1e-13)[0]
+                for k in range(e.size - 1))
+    assert dl.foh_ise(e, h) == pytest.approx(exact, rel=1e-9, abs=1e-12)
+
+
+def test_foh_matrix_is_gram_matrix_of_hat_functions():
+    dg, od = dl.foh_matrix(5, 2.0)
+    assert dg[0] == pytest.approx(2 / 3) and dg[2] == pytest.approx(4 / 3) and od[0] == pytest.approx(1 / 3)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# affine maps against a direct closed-loop simulation with python-control
+
+@pytest.fixture(scope="module")
+def small_maps():
+    plant = sysid.paper.plant()
+    L, R = sysid.paper.scaling()
+    G = dl.check_continuous_model("plant", plant)
+    Ge = dl.scale_plant(dl.entrywise_statespace(plant), L, R)
+    Gs = dl.scale_plant(G, L, R)
+    bas = QBasis(nb=6, w_min=1e-5, w_max=0.05, eps=1e-7)
+    t = np.linspace(0, 4000.0, 401)
+    omega = np.logspace(-4, -1, 7)
+    maps = affine_maps(_column_realisations(plant, Ge, L, R), Gs, bas, t, omega, 10.0)
+    return Gs, bas, t, omega, maps
+
+
+def test_affine_maps_match_closed_loop_simulation(small_maps):
+    Gs, bas, t, omega, maps = small_maps
+    rng = np.random.default_rng(7)
+    x = rng.normal(scale=0.3, size=maps.n_x)
+    X = x.reshape(2, 2, bas.nb)
+    K = _k0_statespace(_q_statespace(X, bas), Gs)
+    # python-control: r -> y is feedback(G K, I), r -> u is feedback(K, G)
+    Tyr = control.feedback(control.series(K, Gs), np.eye(2))
+    Tur = control.feedback(K, Gs)
+    for k in range(2):
+        yk = control.forced_response(Tyr, T=t, U=np.vstack([np.full(t.size, float(k == 0)),
+                                                           np.full(t.size, float(k == 1))])).outputs
+        uk = control.forced_response(Tur, T=t, U=np.vstack([np.full(t.size, float(k == 0)),
+                                                           np.full(t.size, float(k == 1))])).outputs
+        y_map = maps.y(x)[:, :, k].T
+        u_map = maps.u(x)[:, :, k].T
+        scale_y = max(1.0, np.max(np.abs(y_map)))
+        scale_u = max(1.0, np.max(np.abs(u_map)))
+        # u(0): python-control starts from zero state, the feedthrough gives u(0+) in both
+        assert np.max(np.abs(yk - y_map)) / scale_y < 1e-8
+        assert np.max(np.abs(uk - u_map)) / scale_u < 1e-8
+    # frequency map T(j w) = G Q
+    Tf = np.einsum("wikx,x->wik", maps.t_rows(), x)
+    Tdir = freqresp(Tyr, omega)
+    assert np.max(np.abs(Tf - Tdir)) < 1e-8 * max(1.0, np.max(np.abs(Tdir)))
+
+
+def test_basis_step_and_frequency_responses_are_consistent():
+    bas = QBasis(nb=5, w_min=1e-3, w_max=1e-1, eps=1e-6)
+    a, b, c, d = bas.realisation()
+    t = np.linspace(0, 200, 21)
+    for l in range(bas.nb):
+        sys_ = control.ss(a, b[:, None], c[[l]], [[d[l]]])
+        y = control.step_response(sys_, T=t).outputs.ravel()
+        assert np.allclose(y, bas.step(t)[:, l], atol=1e-10)
+        w = np.array([1e-3, 1e-2])
+        assert np.allclose(freqresp(sys_, w)[:, 0, 0], bas.freq(w)[:, l])
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# small designs (seconds)
+
+def _siso_plant():
+    return control.tf([0.5], [200.0, 30.0, 1.0])      # two real poles (-0.1, -0.05), DC gain 0.5
+
+
+def test_small_qparam_design_meets_specs_and_methods_agree():
+    G = _siso_plant()
+    kw = dict(weight=sysid.delay_weight(5.0, 3), basis={"nb": 8, "w_min": 1e-3, "w_max": 1.0},
+              time_grid=np.linspace(0, 300, 301), freq_grid=np.logspace(-2, 1, 20), u_max=3.0)
+    r1 = design.qparam_design(G, method="sdp", **kw)
+    r2 = design.qparam_design(G, method="cuts", **kw)
+    for r in (r1, r2):
+        assert r.stable
+        assert r.u_peak_fine <= 3.0 * (1 + 1e-5)
+        assert r.rs_index < 1
+        assert r.order == 7 + 2
+        assert r.x.shape == (1, 1, 8)
+    assert r2.n_cuts >= 0
+    assert r1.ise == pytest.approx(r2.ise, rel=2e-3)
+    # the design-grid step responses of the affine maps agree with the closed-loop check on the fine grid
+    assert np.allclose(r1.check.y[::10], r1.y, atol=1e-6)
+    assert np.allclose(r1.check.u[::10], r1.u, atol=1e-6)
+    # the FOH ISE on the design grid equals the sum of foh_ise of the errors
+    assert r1.ise == pytest.approx(dl.foh_ise(r1.e[:, 0, 0], 1.0), rel=1e-10)
+    assert "order" in r1.summary()
+    assert r1.to_dataframe().shape[0] == 301
+    r1.plot()
+    import matplotlib.pyplot as plt
+    plt.close("all")
+
+
+def test_qparam_without_constraints_beats_constrained():
+    G = _siso_plant()
+    kw = dict(basis={"nb": 8, "w_min": 1e-3, "w_max": 1.0}, time_grid=np.linspace(0, 300, 301))
+    free = design.qparam_design(G, u_max=1e3, **kw)
+    tight = design.qparam_design(G, u_max=2.5, **kw)
+    assert tight.u_peak_fine <= 2.5 * (1 + 1e-5) < free.u_peak_fine
+    assert free.ise <= tight.ise
+
+
+def test_qparam_result_pickles():
+    G = _siso_plant()
+    r = design.qparam_design(G, basis={"nb": 5, "w_min": 1e-2, "w_max": 1.0}, time_grid=np.linspace(0, 100, 101))
+    r2 = pickle.loads(pickle.dumps(r))
+    w = np.logspace(-3, 0, 5)
+    assert np.allclose(freqresp(r2.controller, w), freqresp(r.controller, w))
+
+
+def test_reduce_pi_recovers_an_exact_pi():
+    # if K0 is itself a PI, the frequency-response fit recovers it exactly and the Enns index is ~0
+    G = control.tf([[[0.5], [0.1]], [[-0.2], [0.4]]], [[[100.0, 1.0], [50.0, 1.0]], [[80.0, 1.0], [120.0, 1.0]]])
+    kp = np.array([[1.2, -0.3], [0.4, 0.8]])
+    ki = np.array([[0.02, -0.001], [0.005, 0.01]])
+    K0 = design.pi_statespace(kp, ki)
+    r = design.reduce_pi(G, K0, omega=np.logspace(-3, 0, 30), time_grid=np.linspace(0, 600, 601),
+                         check_time_grid=np.linspace(0, 600, 601), u_max=5.0)
+    assert np.allclose(r.kp, kp, atol=1e-8) and np.allclose(r.ki, ki, atol=1e-9)
+    assert r.enns_index < 1e-6 and r.enns_met
+    assert r.stage == "enns-constrained fit"
+    assert r.stable
+    assert isinstance(r.controller, control.TransferFunction)
+    assert np.allclose(r.a, ki / kp)
+    assert "Enns" in r.summary()
+    pickle.loads(pickle.dumps(r))
+
+
+def test_weight_from_samples_matches_model():
+    w = np.logspace(-4, 0, 200)
+    wt = sysid.delay_weight(170, 3)
+    mag = np.abs(freqresp(wt, w)[:, 0, 0])
+    W = dl.Weight((w, mag))
+    wq = np.logspace(-3.5, -0.5, 17)
+    assert np.allclose(W(wq), dl.Weight(wt)(wq), rtol=1e-3)
+    r1 = design.check(sysid.paper.plant(), sysid.paper.pi_controller(), (w, mag), scaling=sysid.paper.scaling(),
+                      time_grid=np.linspace(0, 3000, 301), omega=np.logspace(-4, 0, 500))
+    r2 = design.check(sysid.paper.plant(), sysid.paper.pi_controller(), wt, scaling=sysid.paper.scaling(),
+                      time_grid=np.linspace(0, 3000, 301), omega=np.logspace(-4, 0, 500))
+    assert r1.rs_index == pytest.approx(r2.rs_index, rel=1e-3)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# bad inputs
+
+def test_unstable_plant_is_refused_with_reason():
+    G = control.tf([1.0], [1.0, -0.01])
+    with pytest.raises(ValueError, match="needs a stable plant"):
+        design.qparam_design(G)
+    with pytest.raises(ValueError, match="stable plant"):
+        design.qparam_design(control.tf([1.0], [1.0, 0.0]))       # integrator: pole on the axis
+
+
+def test_infeasible_specs_name_the_constraint_group_and_status():
+    # offset-free tracking makes T(0) = I, while a flat uncertainty bound of 1.5 needs sigma(T) <= 0.98/1.5 at
+    # every design frequency, down to 1e-12 rad/s (below the basis' eps, where the integral action shows)
+    G = _siso_plant()
+    with pytest.raises(SolverError, match=r"infeasible \(solver CLARABEL status 'infeasible.*"
+                                          r"integral action.*robust stability"):
+        design.qparam_design(G, weight=control.tf([1.5], [1.0]), integral_action=True,
+                             freq_grid=np.logspace(-12, 0, 25), basis={"nb": 6, "w_min": 1e-2, "w_max": 1.0},
+                             time_grid=np.linspace(0, 200, 201))
+    # the same specifications without integral action are feasible
+    r = design.qparam_design(G, weight=control.tf([1.5], [1.0]), freq_grid=np.logspace(-12, 0, 25),
+                             basis={"nb": 6, "w_min": 1e-2, "w_max": 1.0}, time_grid=np.linspace(0, 200, 201))
+    assert r.rs_index <= 1.0
+
+
+@pytest.mark.parametrize("kwargs, exc, match", [
+    (dict(scaling=(np.eye(3), np.eye(2))), ValueError, "scaling L must be 2x2"),
+    (dict(scaling=np.eye(2)), (TypeError, ValueError), "scaling"),
+    (dict(weight=control.tf([[[1]], [[1]]], [[[1, 1]], [[1, 2]]])), ValueError, "SISO"),
+    (dict(weight="big"), TypeError, "weight must be"),
+    (dict(method="magic"), ValueError, "method"),
+    (dict(u_max=-1), ValueError, "u_max"),
+    (dict(time_grid=np.array([1.0, 2.0, 3.0])), ValueError, "start at 0"),
+    (dict(freq_grid=np.array([1e-3, 1e-4])), ValueError, "increasing"),
+    (dict(basis={"nb": 16, "bad": 1}), TypeError, "unknown keys"),
+    (dict(solver="NOPE"), ValueError, "solver"),
+])
+def test_qparam_bad_arguments(kwargs, exc, match):
+    with pytest.raises(exc, match=match):
+        design.qparam_design(sysid.paper.plant(), **kwargs)
+
+
+def test_qparam_unknown_keyword_raises():
+    with pytest.raises(TypeError):
+        design.qparam_design(sysid.paper.plant(), nonsense=1)
+
+
+def test_check_and_reduce_pi_dimension_mismatch():
+    G = sysid.paper.plant()
+    with pytest.raises(ValueError, match="controller must be 2x2"):
+        design.check(G, control.tf([1], [1, 1]))
+    with pytest.raises(ValueError, match="K0 must be 2x2"):
+        design.reduce_pi(G, control.tf([1], [1, 1]))
+    with pytest.raises(ValueError, match="continuous-time"):
+        design.check(G, control.sample_system(design.pi_statespace(np.eye(2), np.eye(2)), 10.0))
+    with pytest.raises(TypeError, match="python-control"):
+        design.check(np.eye(2), sysid.paper.pi_controller())
+    with pytest.raises(ValueError, match="weights"):
+        design.reduce_pi(G, sysid.paper.pi_controller(), weights="magic")
