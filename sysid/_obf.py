@@ -438,13 +438,19 @@ def _ls(prob: _Problem, sections_per_input, *, method: str = "qr") -> _Fit:
 
 # ============================================================================================== variable projection
 def _layout_sections(layout, alpha):
-    """Sections per input channel from the group layout ``[[kinds of input 0], [kinds of input 1], ...]``."""
+    """Sections per input channel from the group layout ``[[kinds of input 0], [kinds of input 1], ...]``
+    (built group by group: the parameterisation guarantees stable poles and conjugate pairs)."""
     secs, k = [], 0
     for kinds in layout:
-        n = sum(kinds)
-        p = _poles_from_groups(kinds, alpha[k:k + n])
-        secs.append(_sections(p))
-        k += n
+        ss = []
+        for kind in kinds:
+            p = _group_poles(kind, alpha[k:k + kind])
+            if kind == 1 or p[0].imag == 0.0:
+                ss += [_section_real(float(q.real)) for q in p]
+            else:
+                ss.append(_section_pair(complex(p[0].real, abs(p[0].imag))))
+            k += kind
+        secs.append(ss)
     return secs
 
 
@@ -464,7 +470,7 @@ def _vp_residual(prob: _Problem, layout, alpha, weights, *, jacobian: bool):
     bounds = list(zip(prob.bounds[:-1], prob.bounds[1:]))
     for g, (idx, row) in enumerate(prob.out_groups):
         Phi = fit.Phi[g]
-        D = np.zeros((n_par, len(prob.Y), len(idx)))
+        D = np.zeros((len(prob.Y), n_par, len(idx)))
         pk = 0
         for j, kinds in enumerate(layout):
             cols = slice(col0[j], col0[j + 1])
@@ -478,11 +484,13 @@ def _vp_residual(prob: _Problem, layout, alpha, weights, *, jacobian: bool):
                     for m in range(1, kind + 1):
                         for q in range(kind):
                             if grad[m - 1, q] != 0.0:
-                                D[pk + q, a + m:b] -= grad[m - 1, q] * v[:b - a - m]
+                                D[a + m:b, pk + q] -= grad[m - 1, q] * v[:b - a - m]
                 pk += kind
-        Dk = D[:, keep].transpose(1, 0, 2).reshape(nk, n_par * len(idx))
+        Dk = D[keep].reshape(nk, n_par * len(idx))
         Dk = fit.project_out(g, keep, Dk).reshape(nk, n_par, len(idx))
-        J[idx] = -(Dk * weights[idx]).transpose(2, 0, 1)
+        Dk *= -weights[idx]
+        for q, i in enumerate(idx):
+            J[i] = Dk[:, :, q]
     return r, J.reshape(n_y * nk, len(alpha)), fit, secs
 
 
@@ -744,7 +752,7 @@ def _add_and_refine(prob: _Problem, layout, alpha, weights, cand, rates, *, min_
     starts = []
     for j, c in _best_new_pole(prob, layout, alpha, weights, cand, rates, top=n_start):
         starts.append(_add_pole(layout, alpha, j, c))
-        if 1 in layout[j]:
+        if n_start > 1 and 1 in layout[j]:
             lay = [list(k) for k in layout]
             pos = np.cumsum([0] + [sum(k) for k in layout])
             lay[j] = lay[j] + [1]
@@ -959,7 +967,7 @@ def _initial_weights(prob: _Problem) -> np.ndarray:
     n_u = prob.n_inputs
     n_dense = min(12, max(1, (n_keep - 1 - prob.nuisance.shape[1]) // (2 * n_u)))
     dense = [_sections(_canonical_poles(_dense_poles(n_keep, n_dense)))] * n_u
-    f0 = _ls(prob, dense)
+    f0 = _ls(prob, dense, method="gram")
     sd = np.sqrt(np.sum(f0.resid[prob.sel] ** 2, axis=0) / max(n_keep - 1, 1))
     return 1.0 / np.maximum(sd, 1e-300 + 1e-12 * np.abs(prob.Y).max(axis=0))
 
@@ -1099,9 +1107,15 @@ def estimate_obf(data, *, poles=None, n_poles=None, n_repeat: int = 1, delays=No
         pick = len(stages) - 1 if fixed_orders is not None else int(np.argmin(crits))
         st = stages[pick]
         layout = st["layout"]
-        alpha, fit, secs, info = _refine_poles(prob, layout, st["alpha"], weights, max_iter=max_iter,
-                                               tol=1e-9, min_rate=min_rate)
-        n_iter_total = int(info["n_iter"] + sum(s["n_iter"] for s in stages))
+        alpha0 = st["alpha"]
+        n_sub_iter = 0
+        if sub is not prob:   # converge on the cheap leading part first, then polish on all the data
+            alpha0, _, _, info0 = _refine_poles(sub, layout, alpha0, weights, max_iter=max_iter, tol=1e-8,
+                                                min_rate=min_rate)
+            n_sub_iter = int(info0["n_iter"])
+        alpha, fit, secs, info = _refine_poles(prob, layout, alpha0, weights, max_iter=max_iter,
+                                               tol=1e-7, min_rate=min_rate)
+        n_iter_total = int(info["n_iter"] + n_sub_iter + sum(s["n_iter"] for s in stages))
         extended = []
         extend = False
         if extend and sub is not prob and fixed_orders is None:
