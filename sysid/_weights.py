@@ -85,8 +85,9 @@ def combine_uncertainty(*bounds, rule: str = "sum", omega=None) -> np.ndarray:
 
 
 def check_weight(weight, name: str = "weight") -> control.TransferFunction:
-    """Return *weight* as a ``TransferFunction`` after checking it is continuous, stable and minimum-phase
-    (element by element), else ``ValueError`` naming the offending element and root."""
+    """Return *weight* as a ``TransferFunction`` after checking that every element is stable (poles in the open
+    left half-plane) and has no zero in the open right half-plane (a zero at ``s = 0``, as in the delay weight,
+    is allowed), else ``ValueError`` naming the offending element and root."""
     if not isinstance(weight, (control.StateSpace, control.TransferFunction)):
         raise TypeError(f"{name} must be a python-control StateSpace or TransferFunction, got "
                         f"{type(weight).__name__}")
@@ -100,9 +101,13 @@ def check_weight(weight, name: str = "weight") -> control.TransferFunction:
                 continue
             for kind, poly in (("pole", den), ("zero", num)):
                 r = np.roots(poly)
-                bad = r[np.abs(r) >= 1] if disc else r[r.real >= 0]
+                if kind == "pole":
+                    bad = r[np.abs(r) >= 1] if disc else r[r.real >= 0]
+                else:  # zeros on the boundary (e.g. the delay weight's s = 0) are allowed
+                    bad = r[np.abs(r) > 1] if disc else r[r.real > 0]
                 if bad.size:
-                    where = "outside the unit circle" if disc else "in the closed right half-plane"
+                    where = ("outside the unit circle" if disc else "in the right half-plane") if kind == "zero" \
+                        else ("on or outside the unit circle" if disc else "in the closed right half-plane")
                     what = "unstable" if kind == "pole" else "non-minimum-phase"
                     raise ValueError(f"{name}[{i},{j}] is {what}: {kind} {complex(bad[0]):.6g} {where}; a "
                                      f"weight must be stable and minimum-phase")
