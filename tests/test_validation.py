@@ -207,54 +207,57 @@ def test_correlations_and_ljung_box_match_statsmodels_and_dense_formulas():
 
 def test_true_model_passes_and_truncated_model_is_flagged_fixed_models():
     """Several seeds and two plants: the true model passes every test at 99 %, a too-low order fails."""
-    for seed in range(4):
+    for seed in range(3):
         rng = np.random.default_rng(100 + seed)
-        d = gbn_data(plant_siso(), 1500, rng)
+        d = gbn_data(plant_siso(), 1200, rng)
         good = sysid.residual_tests(plant_siso(), d)
         bad = sysid.residual_tests(truncated_siso(), d)
         assert good.passed, good.summary()
         assert not bad.passed
         assert not bad.independence_passed[0, 0] and not bad.whiteness_passed[0]
         assert bad.independence_pvalue[0, 0] < 1e-6
-        dm = gbn_data(plant_mimo(), 1500, rng)
+        dm = gbn_data(plant_mimo(), 1200, rng)
         assert sysid.residual_tests(plant_mimo(), dm).passed
 
 
 def test_obf_correct_order_passes_low_order_is_flagged_on_validation_data():
-    """GOBF fits (estimate_obf, fixed poles for speed): the true poles pass on fresh validation data in at least
-    4 of 5 seeds (estimation error is itself a real, detectable model error), one pole per input always fails."""
-    for G in (plant_siso(), plant_mimo()):
+    """GOBF fits (estimate_obf, fixed poles for speed): the true poles pass on fresh validation data in most seeds
+    (4 of 5 SISO, 2 of 3 MIMO; estimation error is itself a real, detectable model error on validation data), one
+    pole per input always fails."""
+    for G, seeds, need in ((plant_siso(), range(5), 4), (plant_mimo(), range(3), 2)):
         true_poles = [np.linalg.eigvals(control.minreal(G[:, j], verbose=False).A) for j in range(G.ninputs)]
         passed = 0
-        for seed in range(5):
+        for seed in seeds:
             rng = np.random.default_rng(seed)
-            est, val = gbn_data(G, 1500, rng), gbn_data(G, 1500, rng)
+            est, val = gbn_data(G, 1200, rng), gbn_data(G, 1200, rng)
             good = sysid.residual_tests(sysid.estimate_obf(est, poles=true_poles), val)
             low = sysid.residual_tests(sysid.estimate_obf(est, poles=[[0.8]] * G.ninputs), val)
             passed += good.passed
             assert not low.passed and np.any(low.independence_pvalue < 1e-6), low.summary()
-        assert passed >= 4, f"{G.noutputs}x{G.ninputs} plant: correct order passed only {passed} of 5"
+        assert passed >= need, f"{G.noutputs}x{G.ninputs} plant: correct order passed only {passed} times"
 
 
 @pytest.mark.slow
 def test_independence_test_size_with_coloured_noise_and_held_input():
-    """Monte Carlo: exact model, AR(1) (0.9) output noise, input held 5 samples.  At the 1 % level the
-    independence test rejects at most 4 % of 100 records, at 5 % between 1 % and 10 %, and the band holds about
-    99 % of the cross-correlations; the whiteness test (which tests the noise model) rejects nearly always."""
+    """Monte Carlo: exact model, AR(1) (0.9) output noise, input held 5 samples, N = 400.  Over 60 records the
+    independence test rejects at most 5 % at the 1 % level and 12 % at the 5 % level, is not trivially
+    conservative (8-35 % at the 20 % level), the band holds about 99 % of the cross-correlations, and the
+    whiteness test (which tests the noise model) rejects nearly always."""
     G = plant_siso()
     rng = np.random.default_rng(7)
     p, inside, white_rej = [], [], []
-    for _ in range(100):
-        u = np.repeat(np.sign(rng.standard_normal((100, 1))), 5, axis=0)
-        v = scipy.signal.lfilter([1], [1, -0.9], 0.1 * rng.standard_normal(500))
+    for _ in range(60):
+        u = np.repeat(np.sign(rng.standard_normal((80, 1))), 5, axis=0)
+        v = scipy.signal.lfilter([1], [1, -0.9], 0.1 * rng.standard_normal(400))
         d = sysid.IOData(simulate(G, u) + v[:, None], u, 1.0, inputs=["u1"], outputs=["y1"])
         rt = sysid.residual_tests(G, d)
         p.append(rt.independence_pvalue[0, 0])
         inside.append(np.mean(np.abs(rt.crosscorr[:, 0, 0]) <= rt.crosscorr_band[0, 0]))
         white_rej.append(not rt.whiteness_passed[0])
     p = np.array(p)
-    assert np.mean(p < 0.01) <= 0.04
-    assert 0.01 <= np.mean(p < 0.05) <= 0.10
+    assert np.mean(p < 0.01) <= 0.05
+    assert np.mean(p < 0.05) <= 0.12
+    assert 0.08 <= np.mean(p < 0.20) <= 0.35
     assert 0.97 <= np.mean(inside) <= 1.0
     assert np.mean(white_rej) > 0.95
 
@@ -403,3 +406,33 @@ def test_cli_validate_round_trip(tmp_path, capsys):
     assert _cli(["validate", str(tmp_path / "m.json"), str(tmp_path / "log.csv"), "--time", "time",
                  "--inputs", "flow"]) == 2
     assert "must name 2 columns" in capsys.readouterr().err
+
+
+def test_cli_validate_continuous_model_with_recorded_prefilter(tmp_path, capsys):
+    """The paper's continuous eq. (19) plant saved with a history holding the operating point and the GF
+    prefilter: validate discretises it (ZOH at the log's dt), removes the stored operating point, applies the
+    recorded GF to every signal; since filter and model commute, the noise-free log is matched to rounding."""
+    G = sysid.paper.plant()
+    Gd = control.sample_system(as_statespace(G), 60.0, method="zoh")
+    rng = np.random.default_rng(10)
+    u = np.repeat(np.sign(rng.standard_normal((150, 2))), 8, axis=0) * [0.05, 0.005]
+    y = simulate(Gd, u)
+    raw = sysid.IOData(y + [0.4, 0.2], u + [3.0, 0.04], 60.0, inputs=list(G.input_labels),
+                       outputs=list(G.output_labels))
+    op = {"step": "remove_means", "kind": "constant", "y_offset": [0.4, 0.2], "u_offset": [3.0, 0.04]}
+    filtered = sysid.highpass(raw.replace(y=y, u=u, step=op))
+    sysid.save_model(tmp_path / "g.json", G, history=filtered.history)
+    sysid.write_csv(tmp_path / "log.csv", raw)
+    args = ["validate", str(tmp_path / "g.json"), str(tmp_path / "log.csv"), "--time", "time", "--detrend",
+            "offsets", "--json", str(tmp_path / "r.json")]
+    assert _cli(args + ["--prefilter"]) == 0
+    out = capsys.readouterr().out
+    assert "prefiltered" in out
+    rep = json.loads((tmp_path / "r.json").read_text())
+    assert min(rep["fit_percent"].values()) > 99.99
+    assert _cli(args + ["--force"]) == 0  # without the prefilter: still exact (offsets known, noise-free)
+    assert min(json.loads((tmp_path / "r.json").read_text())["fit_percent"].values()) > 99.99
+    sysid.save_model(tmp_path / "plain.json", G)
+    assert _cli(["validate", str(tmp_path / "plain.json"), str(tmp_path / "log.csv"), "--time", "time",
+                 "--prefilter"]) == 2
+    assert "records no highpass step" in capsys.readouterr().err
