@@ -193,3 +193,39 @@ def test_frequency_bounds_smith_doyle_and_bands():
         sysid.frequency_bounds(G, data, method="confidence", omega=[0.1])
     with pytest.raises(ValueError, match="method"):
         sysid.frequency_bounds(G, data, method="smithdoyle")
+
+
+def test_cli_uncertainty_end_to_end(tmp_path, capsys):
+    import json
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from sysid.cli import main
+
+    G, data, alpha = siso_case(200, seed=21)
+    G = control.tf(B_G, A_G, 60.0, inputs=["u1"], outputs=["y1"])
+    data = IOData(np.asarray(data.y), np.asarray(data.u), 60.0, inputs=["u1"], outputs=["y1"])
+    sysid.save_model(tmp_path / "m.json", G)
+    sysid.write_csv(tmp_path / "d.csv", data)
+    out = tmp_path / "w.json"
+    rc = main(["uncertainty", str(tmp_path / "m.json"), str(tmp_path / "d.csv"), "--time", "time",
+               "--delay-max", "170", "--noise-bound", str(alpha), "--order", "2", "-o", str(out),
+               "--mat", str(tmp_path / "w.mat"), "--plot", str(tmp_path / "w.png")])
+    assert rc == 0
+    doc = json.loads(out.read_text())
+    assert doc["format"] == "sysid.weight/1"
+    l_d = np.asarray(doc["bounds"]["l_Delta"])
+    W = sysid.load_weight(out)
+    om = np.asarray(doc["magnitude"]["omega"])
+    assert np.all(np.abs(sysid._lti.freqresp(W, om)[:, 0, 0]) >= l_d * (1 - 1e-9))
+    lm = np.asarray(doc["bounds"]["l_m"])
+    assert 0.27 < lm[0] <= 0.3003                          # the certified gamma_min of the all-pass case
+    assert (tmp_path / "w.mat").exists() and (tmp_path / "w.png").exists()
+    # bad input: one-line errors with exit code 2
+    rc = main(["uncertainty", str(tmp_path / "m.json"), str(tmp_path / "d.csv"), "--time", "time",
+               "--delay-max", "-1", "-o", str(tmp_path / "x.json")])
+    assert rc == 2 and "delay-max" in capsys.readouterr().err
+    rc = main(["uncertainty", str(tmp_path / "m.json"), str(tmp_path / "d.csv"), "--time", "time",
+               "--noise-bound", "-1", "-o", str(tmp_path / "x.json")])
+    assert rc == 2 and not (tmp_path / "x.json").exists()
