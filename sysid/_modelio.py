@@ -168,6 +168,19 @@ def _history_delays(history: list[dict], inputs: list[str], outputs: list[str], 
     return total
 
 
+def _auto_meta(result, meta):
+    """The caller's *meta*, completed (never overridden) with what an estimation result reports about itself."""
+    out = {}
+    if result is not None:
+        out["estimator"] = type(result).__name__
+        for key in ("fit_percent", "n_poles", "n_params", "poles"):
+            val = getattr(result, key, None)
+            if val is not None and not callable(val):
+                out[key] = val
+    out.update(meta or {})
+    return out
+
+
 def _physical_units(given, from_result, history: list[dict], kind: str):
     """Units of the physical channels: *given* if any; else those recorded by the first ``scale`` step (the
     units before scaling, keys ``input_units``/``output_units``); else the result's own units when no scaling
@@ -385,7 +398,7 @@ def save_model(path, result_or_model, *, history=None, input_units=None, output_
         "io_delay": delay,
         "io_delay_samples": delay_samples,
         "delay_note": "io_delay: dead times removed from the data by a shift before fitting; not inside A, B, C, D",
-        "meta": meta if meta is not None else {},
+        "meta": _auto_meta(result, meta),
         "created_by": f"sysid {__version__}",
     }
     internal = getattr(result, "delays", None) if result is not None else None

@@ -164,7 +164,8 @@ class CompareResult:
     rmse : ndarray, shape (n_outputs,)
         Root-mean-square simulation error, in the output units.
     simulated : IOData or list of IOData
-        Simulated outputs with the measured inputs (one per experiment; a list when a list was given).
+        Simulated outputs with the measured inputs (one per experiment; a list when a list was given or the
+        log has gaps, whose segments are simulated as separate experiments).
     measured : IOData or list of IOData
         The data in the model's channel order.
     x0 : list of ndarray
@@ -310,8 +311,8 @@ def compare(model, data, *, x0="zero") -> CompareResult:
     L. Ljung, *System Identification: Theory for the User*, 2nd ed., 1999, §16.6 (model validation).
     Paper, Fig. 4 (measured vs simulated outputs).
     """
-    was_list = isinstance(data, (list, tuple))
     runs, ss, x0_mode = _simulate_all(model, data, x0)
+    was_list = isinstance(data, (list, tuple)) or len(runs) > 1  # a log with gaps gives one run per segment
     measured, simulated, fits, x0s = [], [], [], []
     num2 = 0.0
     den2 = 0.0
@@ -545,8 +546,8 @@ def residual_tests(model, data, lags: int = 25, *, level: float = 0.99, x0="zero
         raise TypeError(f"level must be a number in (0, 1), got {describe(level)}") from None
     if not 0 < level < 1:
         raise ValueError(f"level must lie strictly between 0 and 1, got {level!r}")
-    was_list = isinstance(data, (list, tuple))
     runs, ss, x0_mode = _simulate_all(model, data, x0)
+    was_list = isinstance(data, (list, tuple)) or len(runs) > 1
     n_total = sum(len(y) for _, y, _, _ in runs)
     if n_total <= lags + 1:
         raise ValueError(f"lags must be smaller than the number of samples - 1 = {n_total - 1}, got {lags}")

@@ -436,3 +436,15 @@ def test_cli_validate_continuous_model_with_recorded_prefilter(tmp_path, capsys)
     assert _cli(["validate", str(tmp_path / "plain.json"), str(tmp_path / "log.csv"), "--time", "time",
                  "--prefilter"]) == 2
     assert "records no highpass step" in capsys.readouterr().err
+
+
+def test_log_with_gaps_is_compared_segment_by_segment():
+    G = plant_siso()
+    d = gbn_data(G, 600, np.random.default_rng(11), noise=0.0)
+    gappy = d.replace(segments=[(0, 250, 0.0), (250, 600, 400.0)])
+    # each segment starts at rest in the simulation, so compare the exact per-segment simulations
+    r = sysid.compare(G, gappy)
+    assert isinstance(r.simulated, list) and [s.n_samples for s in r.simulated] == [250, 350]
+    np.testing.assert_allclose(r.simulated[1].y, simulate(G, d.u[250:]), atol=1e-12)
+    assert r.simulated[1].time[0] == 400.0
+    assert sysid.residual_tests(G, gappy, lags=10).n_samples == 600
