@@ -288,7 +288,7 @@ def add_io_delay(model, delay_samples) -> control.StateSpace:
 
 # ---------------------------------------------------------------------------------------------- save
 def save_model(path, result_or_model, *, history=None, input_units=None, output_units=None, io_delay=None,
-               name=None, meta=None, force: bool = True) -> Path:
+               name=None, meta=None, physical: bool = False, force: bool = True) -> Path:
     """Write a model file (JSON, format ``sysid.model/1``) atomically.
 
     Parameters
@@ -316,6 +316,10 @@ def save_model(path, result_or_model, *, history=None, input_units=None, output_
         Model name (default: the python-control name).
     meta : dict, optional
         JSON-ready extra information (fit figures, data file, ...), stored under ``"meta"``.
+    physical : bool, default False
+        The model already maps physical units (e.g. a reduced model of one loaded with :func:`load_model`): the
+        history is recorded, with its scaling so that ``load_model(scaled=True)`` still returns ``L G R``, but
+        nothing is undone.
     force : bool, default True
         Overwrite an existing file (``False``: raise ``FileExistsError``).
 
@@ -365,7 +369,9 @@ def save_model(path, result_or_model, *, history=None, input_units=None, output_
     L, R, y0, u0 = history_scaling(history, n_u, n_y)
     Linv = np.linalg.inv(L)
     Rinv = np.linalg.inv(R)
-    Bp, Cp, Dp = B @ Rinv, Linv @ C, Linv @ D @ Rinv
+    if not isinstance(physical, (bool, np.bool_)):
+        raise TypeError(f"physical must be True or False, got {describe(physical)}")
+    Bp, Cp, Dp = (B, C, D) if physical else (B @ Rinv, Linv @ C, Linv @ D @ Rinv)
 
     if io_delay is None:
         delay = _history_delays(history, inputs, outputs, dt if dt > 0 else None)
@@ -408,7 +414,7 @@ def save_model(path, result_or_model, *, history=None, input_units=None, output_
     if isinstance(model, control.TransferFunction):
         diag = np.allclose(L, np.diag(np.diag(L))) and np.allclose(R, np.diag(np.diag(R)))
         if diag:
-            lr = np.outer(1.0 / np.diag(L), 1.0 / np.diag(R))
+            lr = np.ones((n_y, n_u)) if physical else np.outer(1.0 / np.diag(L), 1.0 / np.diag(R))
             num = [[(np.asarray(model.num[i][j], float) * lr[i, j]).tolist() for j in range(n_u)]
                    for i in range(n_y)]
             den = [[np.asarray(model.den[i][j], float).tolist() for j in range(n_u)] for i in range(n_y)]

@@ -287,3 +287,23 @@ def test_atomic_and_no_overwrite(tmp_path):
     assert sorted(x.name for x in tmp_path.iterdir()) == ["m.json"]  # no temporary files left behind
     with pytest.raises(TypeError, match="scaled must be True or False"):
         sysid.load_model(p, scaled="yes")
+
+
+def test_physical_model_keeps_history_and_scaled_view(tmp_path):
+    """A model already in physical units (e.g. reduced from a loaded file) is stored as is, with the history's
+    scaling, so that load_model(scaled=True) still gives L G R."""
+    G = paper.plant()
+    L, R = paper.scaling()
+    hist = [{"step": "scale", "output_scale": np.asarray(L).tolist(), "input_scale": np.asarray(R).tolist()}]
+    sysid.save_model(tmp_path / "p.json", G, history=hist, physical=True)
+    _resp_close(sysid.load_model(tmp_path / "p.json"), G, W_C, rtol=1e-12)
+    Gs = sysid.load_model(tmp_path / "p.json", scaled=True)
+    ref = np.asarray(L)[None] @ freqresp(G, W_C) @ np.asarray(R)[None]
+    np.testing.assert_allclose(freqresp(Gs, W_C), ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())
+    # save -> load -> save physical round trip keeps everything
+    m, info = sysid.load_model(tmp_path / "p.json", info=True)
+    sysid.save_model(tmp_path / "q.json", m, history=info["history"], physical=True)
+    a = json.loads((tmp_path / "p.json").read_text())
+    b = json.loads((tmp_path / "q.json").read_text())
+    for key in ("A", "B", "C", "D", "num", "den", "scaling", "history", "io_delay"):
+        assert a[key] == b[key]
