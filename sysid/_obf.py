@@ -111,14 +111,16 @@ def _section_pair(xi: complex) -> _Section:
     Ac = np.array([[-a1, -a0], [1.0, 0.0]])
     Bc = np.array([[1.0], [0.0]])
     Cc = np.array([a1 * (1.0 - a0), 1.0 - a0 * a0])
-    # A P A^T - P + B B^T = 0 as a 4x4 linear system (cheaper than a general Lyapunov solver)
-    P = np.linalg.solve(np.eye(4) - np.kron(Ac, Ac), (Bc @ Bc.T).ravel()).reshape(2, 2)
-    P = 0.5 * (P + P.T)
-    try:
-        T = np.linalg.cholesky(P)
-    except np.linalg.LinAlgError:
+    # Gramian of the companion form (A P A^T - P + B B^T = 0) in closed form: the states are x1(t) and x1(t-1) of
+    # the AR(2) recursion x1(t+1) = -a1 x1(t) - a0 x1(t-1) + w(t), so P = [[g0, g1], [g1, g0]] with the
+    # stationary variance g0 and lag-one covariance g1 of that recursion for unit white w.
+    g0 = (1.0 + a0) / ((1.0 - a0) * ((1.0 + a0) ** 2 - a1 * a1))
+    g1 = -a1 * g0 / (1.0 + a0)
+    r22 = g0 - g1 * g1 / g0
+    if not (g0 > 0 and r22 > 0 and np.isfinite(g0)):
         raise ValueError(f"the complex pole pair {xi!r} is too close to the real axis and the unit circle to build "
-                         "a balanced section; give it as two real poles") from None
+                         "a balanced section; give it as two real poles")
+    T = np.array([[np.sqrt(g0), 0.0], [g1 / np.sqrt(g0), np.sqrt(r22)]])
     A = scipy.linalg.solve_triangular(T, Ac @ T, lower=True)
     B = scipy.linalg.solve_triangular(T, Bc, lower=True)
     C = (Cc @ T)[None, :]
@@ -796,6 +798,52 @@ def _add_and_refine(prob: _Problem, layout, alpha, weights, cand, rates, *, min_
                                             min_rate=min_rate)
     info = dict(info, n_iter=info["n_iter"] + n_iter)
     return best[1], alpha2, fit, secs, info
+
+
+def _add_all_and_refine(prob: _Problem, layout, alpha, weights, rates, *, min_rate, max_iter, tol=1e-7,
+                        truncation_start: bool = True, start_iter: int = 2):
+    """One more pole for *every* input, then refinement of all poles; two starts: the best new pole per input from
+    the rank-one screening, and the balanced truncation (to one more pole per input) of a fit whose bases are the
+    current poles followed by dense real poles.  Used by the nested order scan of :func:`sysid.select_order`."""
+    n_u = len(layout)
+    starts = []
+    lay, al = layout, alpha
+    picks = [_best_new_pole(prob, layout, alpha, weights, [j], rates) for j in range(n_u)]
+    for j, c in picks:
+        lay, al = _add_pole(lay, al, j, c)
+    starts.append((lay, al))
+    if truncation_start:
+        n_keep = int(prob.keep.sum())
+        pos = np.cumsum([0] + [sum(k) for k in layout])
+        cur = [_poles_from_groups(layout[j], alpha[pos[j]:pos[j + 1]]) if layout[j] else np.zeros(0, complex)
+               for j in range(n_u)]
+        secs_d = [_sections(np.concatenate([cur[j], _dense_poles(n_keep, 10, c_min=1.5 * min_rate)]))
+                  for j in range(n_u)]
+        try:
+            fit_d = _ls(prob, secs_d, method="gram")
+            Pj, _ = _truncated_poles(fit_d, secs_d, weights, [len(c) + 1 for c in cur])
+            lay_t, al_t = [], []
+            for pj in Pj:
+                mag = np.abs(pj)
+                slow = -np.log(np.maximum(mag, 1e-300)) < 1.5 * min_rate
+                pj = np.where(slow, pj / np.maximum(mag, 1e-300) * np.exp(-1.5 * min_rate), pj)
+                k, a = _groups_from_poles(pj)
+                lay_t.append(k)
+                al_t.append(a)
+            al_t = np.concatenate(al_t)
+            if _slowest_rate(lay_t, al_t) >= min_rate:
+                starts.append((lay_t, al_t))
+        except (np.linalg.LinAlgError, ValueError):
+            pass
+    best, n_iter = None, 0
+    for lay, al in starts:
+        a2, _, _, info = _refine_poles(prob, lay, al, weights, max_iter=start_iter, tol=tol, min_rate=min_rate)
+        n_iter += info["n_iter"]
+        if best is None or info["cost"][-1] < best[0]:
+            best = (info["cost"][-1], lay, a2)
+    alpha2, fit, secs, info = _refine_poles(prob, best[1], best[2], weights, max_iter=max_iter, tol=tol,
+                                            min_rate=min_rate)
+    return best[1], alpha2, fit, secs, dict(info, n_iter=info["n_iter"] + n_iter)
 
 
 def _n_model_params(prob: _Problem, layout) -> int:

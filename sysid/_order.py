@@ -34,7 +34,7 @@ import pandas as pd
 from ._data import IOData, as_experiments
 from ._errors import DataError
 from ._lti import simulate
-from ._obf import (OBFResult, _add_and_refine, _add_pole, _final_fit, _initial_weights, _poles_from_groups,
+from ._obf import (OBFResult, _add_all_and_refine, _add_pole, _final_fit, _initial_weights, _poles_from_groups,
                    _prepare, _refine_poles, _vp_residual)
 from ._util import check_choice, check_int, check_positive, describe
 
@@ -126,7 +126,7 @@ def _validation_loss(result: OBFResult, val: list[IOData]) -> np.ndarray:
 
 
 def select_order(data, orders=range(1, 11), *, criterion: str = "foe", validation=None, delays=None,
-                 n_repeat: int = 1, transient="auto", max_iter: int = 15,
+                 n_repeat: int = 1, transient="auto", max_iter: int = 5,
                  max_time_constant: float | None = None) -> OrderSelection:
     """Scan GOBF model orders and pick one by FOE (Zhu 2001) or a classical criterion.
 
@@ -203,8 +203,8 @@ def select_order(data, orders=range(1, 11), *, criterion: str = "foe", validatio
     poles_at = {}
     iters_at = {}
     for n in range(1, top + 1):
-        for j in range(n_u):
-            if n == 1:
+        if n == 1:
+            for j in range(n_u):
                 # the first pole of input j, with provisional poles on the inputs that have none yet
                 best = None
                 for c in rates:
@@ -216,12 +216,11 @@ def select_order(data, orders=range(1, 11), *, criterion: str = "foe", validatio
                     if best is None or r @ r < best[0]:
                         best = (float(r @ r), lay, al)
                 layout, alpha = best[1], best[2]
-            else:
-                layout, alpha, _, _, info = _add_and_refine(prob, layout, alpha, weights, [j], rates,
-                                                            min_rate=min_rate, max_iter=max_iter)
-        if n == 1:
-            alpha, _, _, info = _refine_poles(prob, layout, alpha, weights, max_iter=max_iter, tol=1e-8,
+            alpha, _, _, info = _refine_poles(prob, layout, alpha, weights, max_iter=max_iter, tol=1e-7,
                                               min_rate=min_rate)
+        else:
+            layout, alpha, _, _, info = _add_all_and_refine(prob, layout, alpha, weights, rates, min_rate=min_rate,
+                                                            max_iter=max_iter)
         if n in order_list:
             starts = np.cumsum([0] + [sum(k) for k in layout])
             poles_at[n] = [_poles_from_groups(k, alpha[a:b]) for k, a, b in zip(layout, starts[:-1], starts[1:])]
