@@ -399,7 +399,9 @@ def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scali
         for _ in range(6):
             pr = cp.Problem(cp.Minimize(gam), enns_cons(idx, gam))
             try:
-                pr.solve(solver=solver)
+                with warnings.catch_warnings():
+                    warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)
+                    pr.solve(solver=solver)
             except cp.error.SolverError as exc:
                 raise SolverError(f"reduce_pi: the Enns-index programme failed ({solver}: {exc})") from None
             if pr.status not in ("optimal", "optimal_inaccurate"):
@@ -418,7 +420,9 @@ def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scali
             bound = 1 - enns_margin
             for _ in range(6):
                 pr = cp.Problem(cp.Minimize(cp.sum_squares(Ar @ th - br)), enns_cons(idx, bound))
-                pr.solve(solver=solver)
+                with warnings.catch_warnings():
+                    warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)
+                    pr.solve(solver=solver)
                 if pr.status not in ("optimal", "optimal_inaccurate"):
                     raise SolverError(f"reduce_pi: the Enns-constrained fit returned status {pr.status!r}")
                 theta_c = np.asarray(th.value, float)

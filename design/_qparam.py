@@ -402,8 +402,12 @@ class QParamResult(PicklableLTIMixin):
 def _solve(problem, solver, solver_opts):
     import cvxpy as cp
 
+    import warnings
+
     try:
-        problem.solve(solver=solver, **solver_opts)
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)
+            problem.solve(solver=solver, **solver_opts)
     except cp.error.SolverError as exc:
         return f"solver_error: {exc}"
     return problem.status

@@ -1,0 +1,119 @@
+#!/usr/bin/env python
+"""Benchmark of the design package (issue 8): the Table-1 Q-parametrisation design and its PI reduction.
+
+Set-up: the paper's eq. (19) plant in physical units, scaling eq. (18) (convention B of method.md §0), a delay-only
+output-multiplicative weight (Lundström's 3rd-order weight for theta_max = 170 s), Table-1 grids.  Each run times
+``design.qparam_design`` (the "whole design" of the target: maps, solves, constraint refinement, K0 realisation and
+its closed-loop check) and, separately, ``design.reduce_pi`` (fit, Enns analysis, certification, refinement,
+checks).  Medians of ``--repeat`` runs with one BLAS thread; the ratio of the design time to a baseline run in the
+same process (an unconstrained least-squares ISE fit on the same maps, i.e. the cost of the maps alone).
+
+Printed and written to JSON (default ``out/bench/design.json``): the figures of K0 (order, stability, peak |u| on
+the design and 10x finer grids, rs_index on 2000 points over [1e-6, 10] rad/s, ISE), of the reduced PI and of the
+paper's printed PI (eq. 22) evaluated the same way, and the targets with pass/fail.
+
+    python scripts/bench/design.py [--repeat 3] [--json PATH] [--method sdp|cuts]
+"""
+import os
+
+for _k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_k, "1")
+
+import argparse
+import json
+import statistics
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+# this script is called design.py: drop its own folder from the path so that ``import design`` is the package
+_here = Path(__file__).resolve().parent
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _here]
+
+import sysid  # noqa: E402
+import design  # noqa: E402
+
+TARGET_DESIGN_SECONDS = 30.0
+
+
+def run_design(method):
+    return design.qparam_design(sysid.paper.plant(), weight=sysid.delay_weight(sysid.paper.DELAY_MAX, 3),
+                                scaling=sysid.paper.scaling(), method=method)
+
+
+def run_baseline():
+    # same plant, same grids, no constraints at all (u_max huge, no weight): the maps + one QP
+    return design.qparam_design(sysid.paper.plant(), scaling=sysid.paper.scaling(), u_max=1e9)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--json", default="out/bench/design.json")
+    ap.add_argument("--method", default="sdp", choices=["sdp", "cuts"])
+    args = ap.parse_args(argv)
+    warnings.simplefilter("ignore", UserWarning)
+
+    t_design, t_pi, t_base = [], [], []
+    k0 = pi = None
+    for _ in range(args.repeat):
+        t0 = time.perf_counter()
+        base = run_baseline()
+        t_base.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        k0 = run_design(args.method)
+        t_design.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        pi = design.reduce_pi(sysid.paper.plant(), k0, weight=sysid.delay_weight(sysid.paper.DELAY_MAX, 3),
+                              reference=sysid.paper.pi_controller())
+        t_pi.append(time.perf_counter() - t0)
+
+    med_d, med_pi, med_b = (statistics.median(v) for v in (t_design, t_pi, t_base))
+    ck, cp_, cr = pi.check_K0, pi.check, pi.reference_check
+    targets = {
+        "K0 stabilises the plant": bool(k0.stable),
+        "K0 u_peak <= 2 on the 10x finer grid": bool(k0.u_peak_fine <= 2 * (1 + 1e-6)),
+        "K0 rs_index < 1 (2000 points, [1e-6, 10] rad/s)": bool(k0.rs_index < 1),
+        "K0 order == 72": k0.order == 72,
+        "whole design <= 30 s (median)": bool(med_d <= TARGET_DESIGN_SECONDS),
+        "PI stabilises the plant": bool(cp_.stable),
+        "PI u_peak <= 2": bool(cp_.u_peak <= 2 * (1 + 1e-6)),
+        "PI rs_index < 1": bool(cp_.rs_index < 1),
+        "PI ISE <= 1.5 x K0 ISE": bool(cp_.ise <= 1.5 * ck.ise),
+    }
+    out = {
+        "benchmark": "design (issue 8)", "method": args.method, "repeat": args.repeat,
+        "threads": os.environ.get("OMP_NUM_THREADS"),
+        "time_design_s": {"median": med_d, "runs": t_design},
+        "time_reduce_pi_s": {"median": med_pi, "runs": t_pi},
+        "time_baseline_unconstrained_s": {"median": med_b, "runs": t_base},
+        "ratio_design_to_baseline": med_d / med_b,
+        "K0": k0.as_dict(),
+        "K0_check": ck.as_dict(),
+        "PI": pi.as_dict(),
+        "paper_PI_eq22_check": cr.as_dict(),
+        "targets": targets,
+        "all_targets_met": all(targets.values()),
+    }
+    print(k0.summary())
+    print()
+    print(pi.summary())
+    print()
+    print(f"design time median {med_d:.2f} s over {args.repeat} runs ({', '.join(f'{v:.1f}' for v in t_design)}); "
+          f"reduce_pi median {med_pi:.2f} s; baseline (unconstrained) {med_b:.2f} s; ratio {med_d / med_b:.2f}")
+    for k, v in targets.items():
+        print(f"  [{'ok' if v else 'FAIL'}] {k}")
+    path = Path(args.json)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    from sysid._data import jsonable
+    from sysid._util import atomic_write
+    atomic_write(path, json.dumps(jsonable(out), indent=1) + "\n")
+    print(f"wrote {path}")
+    return 0 if out["all_targets_met"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
