@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import json
 import math
-import re
 from pathlib import Path
 from typing import Any
 
@@ -48,7 +47,6 @@ __all__ = ["save_model", "load_model", "add_io_delay"]
 
 FORMAT = "sysid.model/1"
 _REQUIRED = ("format", "dt", "A", "B", "C", "D", "inputs", "outputs", "input_units", "output_units", "history")
-_DEFAULT_LABEL = re.compile(r"^[uy]\[\d+\]$")
 
 
 # ---------------------------------------------------------------------------------------------- helpers
@@ -526,7 +524,9 @@ def _parse(path) -> dict:
         if any(not np.any(c != 0) for row in den for c in row):
             raise DataError(f"{path}: a denominator is identically zero")
     meta = doc.get("meta", {})
-    return dict(dt=dt, A=A, B=B, C=C, D=D, inputs=inputs, outputs=outputs, input_units=input_units,
+    internal = doc.get("internal_delay_samples")
+    return dict(internal_delay_samples=internal, dt=dt, A=A, B=B, C=C, D=D, inputs=inputs, outputs=outputs,
+                input_units=input_units,
                 output_units=output_units, history=history, L=L, R=R, y_offset=y0, u_offset=u0, io_delay=delay,
                 kind=kind, num=num, den=den, name=str(doc.get("name", "")), meta=meta)
 
@@ -548,7 +548,8 @@ def load_model(path, *, scaled: bool = False, as_ss: bool = False, with_delay: b
         ``z^-d`` (sampled models only; for a continuous model use a Pade approximation, ``control.pade``).
     info : bool, default False
         Also return a dict with ``history``, ``input_units``, ``output_units``, ``io_delay`` [s],
-        ``output_scale`` (L), ``input_scale`` (R), ``y_offset``, ``u_offset``, ``name`` and ``meta``.
+        ``output_scale`` (L), ``input_scale`` (R), ``y_offset``, ``u_offset``, ``name``, ``meta``, ``kind`` and
+        ``internal_delay_samples`` (dead times the estimator built into A, B, C, D, for information; or None).
 
     Returns
     -------
@@ -604,7 +605,8 @@ def load_model(path, *, scaled: bool = False, as_ss: bool = False, with_delay: b
         return model
     extra = dict(history=p["history"], input_units=p["input_units"], output_units=p["output_units"],
                  io_delay=p["io_delay"], output_scale=L, input_scale=R, y_offset=p["y_offset"],
-                 u_offset=p["u_offset"], name=p["name"], meta=p["meta"], kind=p["kind"])
+                 u_offset=p["u_offset"], name=p["name"], meta=p["meta"], kind=p["kind"],
+                 internal_delay_samples=p["internal_delay_samples"])
     return model, extra
 
 

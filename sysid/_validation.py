@@ -13,8 +13,8 @@ Both accept any python-control model (``StateSpace``/``TransferFunction``, sampl
 is discretised with a zero-order hold at the data's ``dt``) or an estimation result exposing ``.model``; and one
 :class:`~sysid.IOData` or a list of experiments.  Channels are matched by name when the model carries names (not
 python-control's default ``u[0], u[1], ...``, ``y[0], ...``) and the data's names are not IOData's default
-``u1, u2, ...``, ``y1, ...``; otherwise by position.  A name missing on either side, a different channel count or a sampled model with another ``dt``
-raises ``ValueError``.
+``u1, u2, ...``, ``y1, ...``; otherwise by position.  A name missing on either side, a different channel count or
+a sampled model with another ``dt`` raises ``ValueError``.
 
 **Output-error models.**  The models of this toolbox (GOBF) are output-error models: their one-step predictor is
 the simulation, so the residual *is* the simulation error.  Its whiteness test then tests the (absent) noise model:
@@ -39,6 +39,7 @@ from ._util import check_choice, check_int, describe
 __all__ = ["compare", "residual_tests", "CompareResult", "ResidualTestResult"]
 
 _TIME_UNITS = {"s": 1.0, "min": 60.0, "h": 3600.0}
+_X0_ROWS = 20_000  # samples used to estimate an initial state
 
 
 # ---------------------------------------------------------------------------------------------- shared preparation
@@ -132,9 +133,10 @@ def _simulate_all(model, data, x0):
         if xk is None:
             y_forced = simulate(ss, u)
             if n:
-                O = _observability_stack(A, C, len(y)).reshape(-1, n)
-                xk, *_ = np.linalg.lstsq(O, (y - y_forced).reshape(-1), rcond=None)
-                ysim = y_forced + (O @ xk).reshape(y.shape)
+                m = min(len(y), _X0_ROWS)  # the free response is fitted on the first m samples (memory bound)
+                O = _observability_stack(A, C, m).reshape(-1, n)
+                xk, *_ = np.linalg.lstsq(O, (y[:m] - y_forced[:m]).reshape(-1), rcond=None)
+                ysim = simulate(ss, u, x0=xk)
             else:
                 xk, ysim = np.zeros(0), y_forced
         else:
@@ -287,7 +289,8 @@ def compare(model, data, *, x0="zero") -> CompareResult:
     x0 : {"zero", "estimate"} or array_like, default "zero"
         Initial state.  ``"zero"`` (the default here) assumes the record starts at rest, so the fit measures the
         model alone; ``"estimate"`` fits the initial state by least squares per experiment, as MATLAB's
-        ``compare`` does by default, which removes the start-up transient but flatters short records.  An array
+        ``compare`` does by default, which removes the start-up transient but flatters short records (fitted on
+        the first 20000 samples of each experiment at most).  An array
         gives the state of the sampled model (one row per experiment allowed).
 
     Returns

@@ -63,8 +63,8 @@ def test_fit_matches_dense_reference_with_scipy_dlsim():
     _, yref, _ = scipy.signal.dlsim((A, B, C, D, 1.0), d.u)
     np.testing.assert_allclose(r.simulated.y, yref, atol=1e-12)
     y = d.y
-    fit_ref = [100 * (1 - np.sqrt(np.sum((y[:, i] - yref[:, i]) ** 2)) / np.sqrt(np.sum((y[:, i] - y[:, i].mean()) ** 2)))
-               for i in range(2)]
+    fit_ref = [100 * (1 - np.sqrt(np.sum((y[:, i] - yref[:, i]) ** 2))
+                      / np.sqrt(np.sum((y[:, i] - y[:, i].mean()) ** 2))) for i in range(2)]
     np.testing.assert_allclose(r.fit_percent, fit_ref, rtol=1e-12)
     # 20 % white noise: fit = 100 (1 - 0.2 / sqrt(1 + 0.04)) = 80.4 % up to sampling error
     np.testing.assert_allclose(r.fit_percent, 100 * (1 - 0.2 / np.sqrt(1.04)), atol=1.5)
