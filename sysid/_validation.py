@@ -254,7 +254,7 @@ class CompareResult:
         check_choice("time_unit", time_unit, set(_TIME_UNITS))
         n_y = len(self.outputs)
         if ax is None:
-            _, axes = plt.subplots(n_y, 1, sharex=True, figsize=(8, 2.2 * n_y), squeeze=False)
+            _, axes = plt.subplots(n_y, 1, sharex=True, figsize=(8, 2.2 * n_y), squeeze=False, layout="constrained")
             axes = list(axes[:, 0])
         else:
             axes = list(np.atleast_1d(ax))
@@ -459,7 +459,8 @@ class ResidualTestResult:
 
         n_y, n_u = len(self.outputs), len(self.inputs)
         if ax is None:
-            _, axes = plt.subplots(n_y, 1 + n_u, figsize=(3.2 * (1 + n_u), 2.2 * n_y), squeeze=False)
+            _, axes = plt.subplots(n_y, 1 + n_u, figsize=(3.2 * (1 + n_u), 2.2 * n_y), squeeze=False,
+                                   layout="constrained")
         else:
             axes = np.asarray(ax, dtype=object).reshape(-1)
             if axes.size != n_y * (1 + n_u):
