@@ -448,3 +448,16 @@ def test_log_with_gaps_is_compared_segment_by_segment():
     np.testing.assert_allclose(r.simulated[1].y, simulate(G, d.u[250:]), atol=1e-12)
     assert r.simulated[1].time[0] == 400.0
     assert sysid.residual_tests(G, gappy, lags=10).n_samples == 600
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 10_000), ky=st.floats(0.01, 100), ku=st.floats(0.01, 100))
+def test_property_residual_statistics_are_unit_free(seed, ky, ku):
+    """Changing the units of input and output (and the model with them) leaves every statistic unchanged."""
+    G = plant_siso()
+    d = gbn_data(G, 300, np.random.default_rng(seed), noise=0.5)
+    Gk = control.ss(G.A, G.B / ku, ky * G.C, ky * G.D / ku, 1.0, inputs=["u1"], outputs=["y1"])
+    a = sysid.residual_tests(G, d, lags=10)
+    b = sysid.residual_tests(Gk, d.replace(y=ky * d.y, u=ku * d.u), lags=10)
+    for attr in ("autocorr", "crosscorr", "crosscorr_band", "whiteness_stat", "independence_stat"):
+        np.testing.assert_allclose(getattr(b, attr), getattr(a, attr), rtol=1e-6, atol=1e-9)
