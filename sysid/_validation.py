@@ -116,7 +116,10 @@ def _simulate_all(model, data, x0):
         x0_mode = x0
     else:
         x0_mode = "given"
-        x0_arr = np.array(x0, dtype=float)
+        try:
+            x0_arr = np.array(x0, dtype=float)
+        except (TypeError, ValueError):
+            raise TypeError(f"x0 must be 'zero', 'estimate' or a numeric array, got {describe(x0)}") from None
         if x0_arr.shape not in ((n,), (len(exps), n)):
             raise ValueError(f"x0 must be 'zero', 'estimate' or an array of shape ({n},) (or ({len(exps)}, {n}) for "
                              f"one initial state per experiment), got {describe(x0)}")

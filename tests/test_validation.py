@@ -141,6 +141,8 @@ def test_channels_matched_by_name_reordered_and_mismatches_raise():
         sysid.compare(G, d, x0="guess")
     with pytest.raises(ValueError, match="x0 must be"):
         sysid.compare(G, d, x0=np.zeros(99))
+    with pytest.raises(TypeError, match="x0 must be 'zero', 'estimate' or a numeric array"):
+        sysid.compare(G, d, x0=None)
     with pytest.raises(TypeError, match="python-control"):
         sysid.compare("G", d)
     with pytest.raises(TypeError, match="unexpected keyword"):
