@@ -239,7 +239,7 @@ def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scali
         The (stable or not) continuous-time plant the loop is closed around, physical units with *scaling*.
     K0 : python-control model or QParamResult
         The high-order controller (unscaled, same units as *plant*).  A :class:`design.QParamResult` supplies its
-        controller, and its scaling when *scaling* is None.
+        controller, and its scaling and time grids (design grid, finer check grid) where they are not given.
     omega : array, optional
         Fit frequencies [rad/s]; default the paper's 50 log-spaced points on [1e-4, 0.1].
     weights : {"paper", "none"}
@@ -284,8 +284,13 @@ def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scali
     from ._qparam import QParamResult
 
     if isinstance(K0, QParamResult):
+        # the design's own grids and scaling, unless given
         if scaling is None:
             scaling = K0.scaling
+        if time_grid is None:
+            time_grid = K0.t
+        if check_time_grid is None:
+            check_time_grid = K0.check.t
         K0 = K0.controller
     G = check_continuous_model("plant", plant)
     K0m = check_continuous_model("K0", K0)
@@ -362,6 +367,7 @@ def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scali
     theta_fit = np.linalg.lstsq(Ar, br, rcond=None)[0]
     enns_fit = enns(*params_to_k(theta_fit))
     enns_min = None
+    th_min_start = None
     stage = "fit"
     theta = theta_fit
     info = {"fit_unconstrained_enns_index": enns_fit}
@@ -407,6 +413,7 @@ def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scali
             if pr.status not in ("optimal", "optimal_inaccurate"):
                 raise SolverError(f"reduce_pi: the Enns-index programme returned status {pr.status!r}")
             th_min = np.asarray(th.value, float)
+            th_min_start = th_min
             kp_, ki_ = params_to_k(th_min)
             dK = kp_[None] + ki_[None] / se[:, None, None] - K0e
             vals = sigma_max(SG @ dK)
@@ -450,20 +457,34 @@ def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scali
 
     do_refine = refine is True or (refine == "auto" and stability != "none"
                                    and (not (enns_stage < 1) or not meets(check_fit)))
+    def merit(c: CheckResult):
+        # prefer: all specifications met, then closed-loop stable, then the smaller ISE
+        return (meets(c), c.stable and c.spectral_abscissa < 0, -c.ise if np.isfinite(c.ise) else -np.inf)
+
+    final = check_fit
     if do_refine:
-        theta_r, rinfo = _refine(Gs, theta, params_to_k, W, t_ref, h_ref, w_dense, u_max, cw, margin, min_decay,
-                                 max_refine_iterations)
-        info.update(rinfo)
-        kp_r, ki_r = params_to_k(theta_r)
-        chk_r = evaluate_loop(Gs, pi_statespace(kp_r, ki_r), name="PI (refined)", **chk_kw)
-        if meets(chk_r) or not meets(check_fit):
-            theta, kp_s, ki_s, stage = theta_r, kp_r, ki_r, "refined"
-            final = chk_r
-        else:  # pragma: no cover - the refinement made a compliant fit worse: keep the fit
-            final = check_fit
+        # starts: the approximation itself, then (only if that refinement misses a specification) the PI of
+        # smallest Enns index
+        starts = [("fit", theta)]
+        if th_min_start is not None:
+            starts.append(("smallest Enns index", th_min_start))
+        info["refine_runs"] = []
+        best = (merit(check_fit), theta, "fit" if stage == "fit" else stage, check_fit)
+        for label, th0 in starts:
+            theta_r, rinfo = _refine(Gs, th0, params_to_k, W, t_ref, h_ref, w_dense, u_max, cw, margin, min_decay,
+                                     max_refine_iterations)
+            rinfo["start"] = label
+            info["refine_runs"].append(rinfo)
+            kp_r, ki_r = params_to_k(theta_r)
+            chk_r = evaluate_loop(Gs, pi_statespace(kp_r, ki_r), name="PI (refined)", **chk_kw)
+            if merit(chk_r) > best[0]:
+                best = (merit(chk_r), theta_r, "refined", chk_r)
+            if meets(chk_r):
+                break
+        _, theta, stage, final = best
+        kp_s, ki_s = params_to_k(theta)
+        if stage != "refined":
             info["refinement_rejected"] = True
-    else:
-        final = check_fit
     if not meets(final):
         warnings.warn("reduce_pi: the returned PI does not meet every specification (see summary())",
                       RuntimeWarning, stacklevel=2)

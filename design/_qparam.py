@@ -787,7 +787,8 @@ def qparam_design(plant, *, weight=None, basis=None, time_grid=None, freq_grid=N
                         rs_index=rs, rs_index_design=rs_des, omega_rs=wrs, t=t, y=y_d, u=u_d, e=e_d,
                         freq_grid=omega_set, check=chk, units=units, u_max=u_max, margin=margin, status=status,
                         solver=solver, method=method, n_solves=n_solves, n_cuts=len(cuts), solve_time=solve_time,
-                        time=time.perf_counter() - t_start, scaling=(L, R), history=history)
+                        time=time.perf_counter() - t_start,
+                        scaling=None if scaling is None else (L, R), history=history)
 
 
 def _q_statespace(X, bas: QBasis) -> control.StateSpace:
