@@ -210,7 +210,7 @@ def obf_basis(poles, dt=True, *, domain: str = "z") -> control.StateSpace:
                       states=[f"x{k + 1}" for k in range(A.shape[0])])
 
 
-def _channel_regressors(u: np.ndarray, sections: list[_Section], *, allpass_out: bool = False):
+def _channel_regressors(u: np.ndarray, sections: list[_Section], *, allpass_out: bool = False, out=None):
     """Basis states driven by the signal *u* (1-D, zero initial state), shape (len(u), n_states); with
     *allpass_out* also the output of the inner function (the signal that drives the next section)."""
     w = u
@@ -230,7 +230,12 @@ def _channel_regressors(u: np.ndarray, sections: list[_Section], *, allpass_out:
             x2 = (xc2 - t[1, 0] * x1) / t[1, 1]
             cols += [x1, x2]
             w = s.Cc[0] * xc1 + s.Cc[1] * xc2 + s.D * w
-    X = np.column_stack(cols) if cols else np.zeros((len(u), 0))
+    if out is not None:
+        for k, c in enumerate(cols):
+            out[:, k] = c
+        X = out
+    else:
+        X = np.column_stack(cols) if cols else np.zeros((len(u), 0))
     return (X, w) if allpass_out else X
 
 
@@ -390,23 +395,40 @@ class _Fit:
         Pk = self.Phi[g][keep]
         R = self.R[g]
         z = scipy.linalg.solve_triangular(R, Pk.T @ d, trans="T")
-        return d - Pk @ scipy.linalg.solve_triangular(R, z)
+        d -= Pk @ scipy.linalg.solve_triangular(R, z)
+        return d
 
 
 def _ls(prob: _Problem, sections_per_input, *, method: str = "qr") -> _Fit:
     """Least squares per output group.  ``method="qr"``: Householder QR (final estimates, covariance);
     ``"gram"``: Cholesky of the Gram matrix, used inside the pole search only (falls back to QR when the Gram
     matrix is badly conditioned).  Neither forms an inverse."""
-    base = _base_regressors(prob, sections_per_input)
     n_y = prob.n_outputs
     ncol = sum(sum(s.order for s in secs) for secs in sections_per_input) + prob.nuisance.shape[1]
+    if len(prob.out_groups) == 1:
+        # one delay pattern: write the regressors straight into the design matrix (no intermediate copies)
+        row = prob.out_groups[0][1]
+        Phi1 = np.zeros((len(prob.Y), ncol))
+        c0 = np.cumsum([0] + [sum(s.order for s in ss) for ss in sections_per_input])
+        for (a, b), u in zip(zip(prob.bounds[:-1], prob.bounds[1:]), prob.us):
+            for j in range(u.shape[1]):
+                d = int(row[j])
+                if d == 0:
+                    _channel_regressors(u[:, j], sections_per_input[j], out=Phi1[a:b, c0[j]:c0[j + 1]])
+                elif d < b - a:
+                    Phi1[a + d:b, c0[j]:c0[j + 1]] = _channel_regressors(u[:b - a - d, j], sections_per_input[j])
+        if prob.nuisance.shape[1]:
+            Phi1[:, c0[-1]:] = prob.nuisance
+        base = None
+    else:
+        base = _base_regressors(prob, sections_per_input)
     theta = np.zeros((n_y, ncol))
     resid = np.zeros_like(prob.Y)
     Rs, Phis = [], []
     keep = prob.sel
     used = "qr"
     for idx, row in prob.out_groups:
-        Phi = _design(prob, base, row)
+        Phi = Phi1 if base is None else _design(prob, base, row)
         Pk = Phi[keep]
         Yk = prob.Ysel[:, idx]
         R = None
@@ -457,17 +479,21 @@ def _layout_sections(layout, alpha):
 
 
 def _vp_residual(prob: _Problem, layout, alpha, weights, *, jacobian: bool):
-    """Weighted output-error residual of the projected (separable) problem and, optionally, its Kaufman Jacobian."""
+    """Weighted output-error residual ``r`` of the projected (separable) problem and, optionally, the Gauss-Newton
+    normal equations ``(J^T J, J^T r)`` of its Kaufman Jacobian ``J = -(I - P_Phi) d(Phi theta)/d alpha``.
+
+    Returns ``(r, (H, g) or None, fit, sections)``.  J itself is never stored whole (memory linear in N with a
+    small constant: one (N, n_params, n_outputs) block per output group)."""
     secs = _layout_sections(layout, alpha)
     fit = _ls(prob, secs, method="gram")
     keep = prob.sel
     r = (fit.resid[keep] * weights).T.ravel()
     if not jacobian:
         return r, None, fit, secs
-    n_y = prob.n_outputs
     nk = int(prob.keep.sum())
     n_par = len(alpha)
-    J = np.zeros((n_y, nk, n_par))
+    H = np.zeros((n_par, n_par))
+    gvec = np.zeros(n_par)
     col0 = np.cumsum([0] + [sum(s.order for s in ss) for ss in secs])
     bounds = list(zip(prob.bounds[:-1], prob.bounds[1:]))
     for g, (idx, row) in enumerate(prob.out_groups):
@@ -488,12 +514,16 @@ def _vp_residual(prob: _Problem, layout, alpha, weights, *, jacobian: bool):
                             if grad[m - 1, q] != 0.0:
                                 D[a + m:b, pk + q] -= grad[m - 1, q] * v[:b - a - m]
                 pk += kind
+            del yj
         Dk = D[keep].reshape(nk, n_par * len(idx))
+        del D
         Dk = fit.project_out(g, keep, Dk).reshape(nk, n_par, len(idx))
         Dk *= -weights[idx]
-        for q, i in enumerate(idx):
-            J[i] = Dk[:, :, q]
-    return r, J.reshape(n_y * nk, len(alpha)), fit, secs
+        Rg = fit.resid[keep][:, idx] * weights[idx]
+        H += np.tensordot(Dk, Dk, axes=([0, 2], [0, 2]))
+        gvec += np.tensordot(Dk, Rg, axes=([0, 2], [0, 1]))
+        del Dk
+    return r, (H, gvec), fit, secs
 
 
 def _slowest_rate(layout, alpha) -> float:
@@ -517,15 +547,14 @@ def _refine_poles(prob: _Problem, layout, alpha0, weights, *, max_iter: int = 50
     """
     alpha = np.array(alpha0, float)
     lo, hi = 2 * _LOG_C_MIN, 2 * _LOG_C_MAX
-    r, J, fit, secs = _vp_residual(prob, layout, alpha, weights, jacobian=True)
+    r, (H, g), fit, secs = _vp_residual(prob, layout, alpha, weights, jacobian=True)
+    fit = None          # not kept while trial points are evaluated (memory)
     cost = float(r @ r)
     lam = 1e-3
     n_iter = 0
     status = "max_iter"
     history = [cost]
     for n_iter in range(1, max_iter + 1):
-        H = J.T @ J
-        g = J.T @ r
         dscale = np.sqrt(np.diag(H)).copy()
         dscale[dscale == 0] = 1.0
         Hs = H / np.outer(dscale, dscale)
@@ -557,7 +586,8 @@ def _refine_poles(prob: _Problem, layout, alpha0, weights, *, max_iter: int = 50
         cost = ct
         history.append(cost)
         lam = max(lam / 3.0, 1e-9)
-        r, J, fit, secs = _vp_residual(prob, layout, alpha, weights, jacobian=True)
+        r, (H, g), fit, secs = _vp_residual(prob, layout, alpha, weights, jacobian=True)
+        fit = None
         if rel < tol:
             status = "converged"
             break
