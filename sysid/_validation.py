@@ -117,6 +117,8 @@ def _simulate_all(model, data, x0):
     else:
         x0_mode = "given"
         try:
+            if x0 is None:
+                raise TypeError
             x0_arr = np.array(x0, dtype=float)
         except (TypeError, ValueError):
             raise TypeError(f"x0 must be 'zero', 'estimate' or a numeric array, got {describe(x0)}") from None
