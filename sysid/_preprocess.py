@@ -356,7 +356,8 @@ def scale(data: IOData, output_scale=None, input_scale=None) -> IOData:
     ys = data.y @ L.T
     us = np.linalg.solve(R, data.u.T).T
     step = {"step": "scale", "output_scale": L.tolist(), "input_scale": R.tolist(),
-            "convention": "ys = L y, us = R^-1 u"}
+            "convention": "ys = L y, us = R^-1 u", "input_units": data.input_units,
+            "output_units": data.output_units}
     return data.replace(y=ys, u=us, step=step,
                         output_units=["scaled" for _ in data.outputs], input_units=["scaled" for _ in data.inputs])
 
