@@ -47,6 +47,11 @@ INPUTS = ["reflux_ratio", "acetic_acid_feed"]
 OUTPUTS = ["x_MeAc", "x_H2O"]
 #: frequencies [rad/s] at which |l_Delta| is reported (issue 9)
 WEIGHT_AT = (1e-4, 1e-3, 1e-2)
+#: a multiplicative bound above this says "no model" (+20 dB); the data bound is capped there (beyond the band the
+#: GBN excites, the Smith-Doyle ratio is noise over a vanishing model output)
+L_CEILING = 10.0
+#: the rational weight is fitted up to this frequency [rad/s] (above the closed-loop bandwidth, below Nyquist)
+W_FIT_MAX = 0.05
 #: the band of the relH2 comparison with eq. (19) [rad/s], 50 log-spaced points
 RELH2_BAND = (1e-4, 1e-2, 50)
 
@@ -79,11 +84,25 @@ def _need(module, name, where):
 
 
 # ------------------------------------------------------------------------------------------------ helpers
-def _scaled(G, L, R):
-    """``Gs = L G R`` for a python-control model (eq. 18)."""
+def _sandwich(G, Lm, Rm):
+    """``Lm G Rm`` for constant matrices; a TransferFunction stays a TransferFunction when both are diagonal."""
     import control
 
-    return control.ss(np.asarray(L)) * control.ss(G) * control.ss(np.asarray(R))
+    Lm, Rm = np.asarray(Lm, dtype=float), np.asarray(Rm, dtype=float)
+    if isinstance(G, control.TransferFunction) and np.allclose(Lm, np.diag(np.diag(Lm))) \
+            and np.allclose(Rm, np.diag(np.diag(Rm))):
+        ny, nu = G.noutputs, G.ninputs
+        num = [[np.atleast_1d(np.squeeze(G.num[i][j])) * Lm[i, i] * Rm[j, j] for j in range(nu)] for i in range(ny)]
+        den = [[np.atleast_1d(np.squeeze(G.den[i][j])) for j in range(nu)] for i in range(ny)]
+        return control.tf(num, den, G.dt, inputs=G.input_labels, outputs=G.output_labels)
+    S = control.ss(G)
+    return control.ss(S.A, S.B @ Rm, Lm @ S.C, Lm @ S.D @ Rm, S.dt, inputs=S.input_labels,
+                      outputs=S.output_labels)
+
+
+def _scaled(G, L, R):
+    """``Gs = L G R`` for a python-control model (eq. 18)."""
+    return _sandwich(G, L, R)
 
 
 def _freq(G, omega):
@@ -133,17 +152,7 @@ def _pi_gains(K):
 
 def _unscale_controller(Ks, L, R):
     """``K = R Ks L`` (inverse of ``Ks = R^-1 K L^-1``, eq. 18)."""
-    import control
-
-    if isinstance(Ks, control.TransferFunction):
-        num = [[None, None], [None, None]]
-        den = [[None, None], [None, None]]
-        for i in range(2):
-            for j in range(2):
-                num[i][j] = np.atleast_1d(np.squeeze(Ks.num[i][j])) * R[i, i] * L[j, j]
-                den[i][j] = np.atleast_1d(np.squeeze(Ks.den[i][j]))
-        return control.tf(num, den, inputs=Ks.input_labels, outputs=Ks.output_labels)
-    return control.ss(np.asarray(R)) * control.ss(Ks) * control.ss(np.asarray(L))
+    return _sandwich(Ks, R, L)
 
 
 # ------------------------------------------------------------------------------------------------ stages
@@ -175,9 +184,9 @@ def stage_preprocess(ctx):
     data, val = ctx["data"], ctx["val"]
     est = sysid.estimate_delays(sysid.remove_means(data))
     d = np.asarray(est.delays, dtype=int)
-    # one transport delay for the whole column (the surrogate's and the paper's case): the shortest channel delay,
-    # so that no channel is advanced beyond its dead time; the rest is left to the 170 s delay weight
-    common = int(d.min())
+    # one transport delay for the whole column (the surrogate's and the paper's case): the median of the channel
+    # estimates (rounded down); the spread of the true delay is left to the 170 s delay weight
+    common = int(np.floor(np.median(d)))
     ctx["delays_estimated"] = d.tolist()
     ctx["delay_samples"] = common
     L, R = sysid.paper.scaling()
@@ -201,19 +210,31 @@ def stage_estimate(ctx):
     import sysid
 
     select_order = _need(sysid, "select_order", "sysid/_order.py")
-    orders = range(1, 4) if ctx["quick"] else range(1, 7)
-    res = select_order(ctx["data_f"], orders=orders, criterion="foe", validation=ctx["val_f"])
+    orders = range(1, 4) if ctx["quick"] else range(1, 9)
+    # modes slower than the prefilter's corner (1/3.162e-4 s) are what GF removes: the data cannot resolve them
+    # (and the 10 h record is shorter than one period at 1e-4 rad/s), so the pole search stops there
+    tmax = 1.0 / 3.162e-4
+    res = select_order(ctx["data_f"], orders=orders, criterion="foe", validation=ctx["val_f"],
+                       max_time_constant=tmax)
     ctx["order_result"] = res
-    ctx["gobf"] = res.model
-    best = res.best_order
-    ctx["model_order"] = int(best if np.isscalar(best) else best["overall"] if isinstance(best, dict) else best)
-    fit = ""
-    compare = getattr(sysid, "compare", None)
-    if compare is not None:
-        cmp = compare(res.model.model if hasattr(res.model, "model") else res.model, ctx["val_f"])
-        ctx["val_fit"] = [float(v) for v in np.atleast_1d(cmp.fit_percent)]
-        fit = f", validation fit {', '.join(f'{v:.1f}' for v in ctx['val_fit'])} %"
-    return f"FOE order {ctx['model_order']} (scanned {list(orders)}){fit}"
+    table = res.table
+    ctx["order_foe"] = int(res.best_order)
+    ctx["order_validation"] = int(table["order"][int(np.argmin(table["validation_loss"].to_numpy()))])
+    # FOE assumes the residual is white noise; on this plant it is not (drift, nonlinearity, varying delay) and
+    # FOE keeps falling over the scan; the separate validation run decides (method.md sec. 4, last point)
+    used = ctx["order_foe"] if ctx["order_foe"] == ctx["order_validation"] else ctx["order_validation"]
+    ctx["model_order"] = used
+    ctx["gobf_result"] = res.results[used]
+    ctx["gobf"] = res.results[used].model
+    ctx["order_rule"] = ("FOE and validation agree" if ctx["order_foe"] == used else
+                         f"FOE picks {ctx['order_foe']} (its minimum on the scan), the validation run "
+                         f"{ctx['order_validation']}; the validation order is used")
+    compare = _need(sysid, "compare", "sysid/_validation.py")
+    cmp = compare(ctx["gobf"], ctx["val_f"])
+    ctx["val_fit"] = [float(v) for v in np.atleast_1d(cmp.fit_percent)]
+    return (f"orders {orders.start}..{orders.stop - 1}: FOE -> {ctx['order_foe']}, validation -> "
+            f"{ctx['order_validation']}; using {used}; validation fit "
+            f"{', '.join(f'{v:.1f}' for v in ctx['val_fit'])} %")
 
 
 def stage_reduce(ctx):
@@ -221,16 +242,16 @@ def stage_reduce(ctx):
 
     reduce_model = _need(sysid, "reduce_model", "sysid/_freqfit.py")
     gobf = ctx["gobf"]
-    G_hi = gobf.model if hasattr(gobf, "model") else gobf
+    G_hi = gobf
     dt = float(G_hi.dt)
     omega = np.logspace(-5, np.log10(0.9 * np.pi / dt), 200)
-    red = reduce_model(G_hi, 3, weight="paper", omega=omega)
+    red = reduce_model(G_hi, 3, weight="paper", omega=omega)       # eq. (19)'s form: 3rd-order elements
     ctx["reduction"] = red
     Gs = red.model                                  # scaled units (the data were scaled)
     L, R = ctx["L"], ctx["R"]
     import control
 
-    G = control.ss(np.linalg.inv(L)) * control.ss(Gs) * control.ss(np.linalg.inv(R))
+    G = _sandwich(Gs, np.linalg.inv(L), np.linalg.inv(R))
     ctx["Gs"], ctx["G"] = Gs, G
     w = np.logspace(np.log10(RELH2_BAND[0]), np.log10(RELH2_BAND[1]), RELH2_BAND[2])
     G19 = sysid.paper.plant()
@@ -241,18 +262,83 @@ def stage_reduce(ctx):
             f"(scaled), {ctx['relH2_physical']:.3f} (physical); GOBF model {ctx['relH2_gobf_scaled']:.3f}")
 
 
+def _noise_estimate(residual):
+    """White-noise level ``||d||_2`` of a residual record from its first differences (model error is smooth at
+    the sample rate, sensor noise is not): ``sigma_i = std(diff(r_i)) / sqrt(2)``, ``alpha = sqrt(N sum sigma_i^2)``."""
+    r = np.asarray(residual, dtype=float)
+    sig = np.std(np.diff(r, axis=0), axis=0) / np.sqrt(2.0)
+    return float(np.sqrt(r.shape[0] * np.sum(sig ** 2))), sig
+
+
 def stage_invalidate(ctx):
+    import control
     import sysid
+    from sysid._lti import simulate
 
     invalidate = _need(sysid, "invalidate", "sysid/_invalidation.py")
-    G_hi = ctx["gobf"].model if hasattr(ctx["gobf"], "model") else ctx["gobf"]
+    frequency_bounds = _need(sysid, "frequency_bounds", "sysid/_invalidation.py")
     data = ctx["data_f"]
-    inv = invalidate(ctx["Gs"], data, structure="output-multiplicative")
+    Gs_ss = control.ss(ctx["Gs"])
+    res = data.y - simulate(control.sample_system(Gs_ss, data.dt, method="zoh"), data.u)
+    alpha, sig = _noise_estimate(res)
+    ctx["noise_bound"], ctx["noise_sigma"] = alpha, sig.tolist()
+    # frequency-dependent bound from the data (Smith-Doyle form on the whole record) and from the GOBF
+    # estimate's own confidence regions (which carry the low frequencies the data barely excite)
+    w = np.logspace(-5, np.log10(0.8 * np.pi / data.dt), 60)
+    sd = frequency_bounds(Gs_ss, data, omega=w, method="smith-doyle", noise_bound=alpha)
+    cf = frequency_bounds(Gs_ss, omega=w, method="confidence", estimate=ctx["gobf_result"])
+    ctx["fb_sd"], ctx["fb_conf"] = sd, cf
+    # time-domain invalidation (Poolla et al. 1994) of the reduced model on the record, weight shape = 1
+    dec = 1 if data.n_samples <= 400 else int(np.ceil(data.n_samples / 400))
+    d_inv = sysid.decimate(data, dec) if dec > 1 else data
+    r_inv = d_inv.y - simulate(control.sample_system(Gs_ss, d_inv.dt, method="zoh"), d_inv.u)
+    r_norm = float(np.linalg.norm(r_inv))
+    a_est, _ = _noise_estimate(r_inv)
+    # the ADMM needs the more iterations the smaller the noise bound; try the estimated sensor-noise level first
+    # and fall back to larger bounds (reported) when no certificate comes within the iteration budget
+    tries = [a_est, 0.8 * r_norm] if not ctx["quick"] else [0.8 * r_norm]
+    kw = dict(tol=1e-3, max_iter=2000) if ctx["quick"] else dict(tol=1e-3, max_iter=4000)
+    failures = []
+    inv = None
+    for a_inv in tries:
+        try:
+            inv = invalidate(Gs_ss, d_inv, structure="output-multiplicative", noise_bound=a_inv, **kw)
+            break
+        except sysid.SolverError as exc:
+            failures.append(f"noise bound {a_inv:.3g}: {exc}")
+    if inv is None:
+        raise sysid.SolverError("Poolla invalidation gave no certificate: " + "; ".join(failures))
+    ctx["inv_failures"] = failures
+    ctx["inv_alpha_estimated"] = a_est
+    ctx["inv_residual_norm"] = r_norm
     ctx["invalidation"] = inv
     ctx["gamma_min"] = float(inv.gamma_min)
-    fb = getattr(sysid, "frequency_bounds", None)
-    ctx["freq_bounds"] = fb(ctx["Gs"], data) if fb is not None else None
-    return f"gamma_min = {ctx['gamma_min']:.3g} (output-multiplicative, {data.n_samples} samples)"
+    ctx["gamma_lower"] = float(inv.gamma_lower)
+    ctx["inv_samples"], ctx["inv_dt"], ctx["inv_alpha"] = d_inv.n_samples, d_inv.dt, a_inv
+    return (f"gamma_min = {ctx['gamma_min']:.3g} (certified bracket [{ctx['gamma_lower']:.3g}, "
+            f"{ctx['gamma_min']:.3g}], {d_inv.n_samples} samples at {d_inv.dt:g} s, noise bound {a_inv:.3g}); "
+            f"Smith-Doyle and confidence bounds on {w.size} frequencies")
+
+
+def _fill_low(w, b):
+    """Fill NaN (no information) below the first informed frequency with the largest informed value there,
+    and elsewhere by log-log interpolation: a bound must not vanish where the data say nothing."""
+    b = np.array(b, dtype=float)
+    ok = np.isfinite(b)
+    if not ok.any():
+        raise ValueError("the frequency-dependent bound has no information at any frequency")
+    first = np.flatnonzero(ok)[0]
+    b[:first] = np.nanmax(b[first:first + 5])
+    ok = np.isfinite(b)
+    b[~ok] = np.exp(np.interp(np.log(w[~ok]), np.log(w[ok]), np.log(np.maximum(b[ok], 1e-12))))
+    return b
+
+
+def _envelope(w, b, half_width=0.15):
+    """Upper envelope over +-*half_width* decades: a rational weight of low order cannot follow (and need not
+    follow) the bin-to-bin scatter of a data bound, but it must cover it."""
+    lw = np.log10(w)
+    return np.array([np.max(b[np.abs(lw - x) <= half_width]) for x in lw])
 
 
 def stage_weight(ctx):
@@ -260,20 +346,29 @@ def stage_weight(ctx):
 
     combine = _need(sysid, "combine_uncertainty", "sysid/_weights.py")
     fit_weight = _need(sysid, "fit_weight", "sysid/_weights.py")
-    omega = np.logspace(-6, 0, 300)
-    l_theta = sysid.delay_bound(omega, sysid.paper.DELAY_MAX)
-    fb = ctx["freq_bounds"]
-    l_m = np.asarray(fb.bound(omega) if hasattr(fb, "bound") else np.full_like(omega, ctx["gamma_min"]))
-    l_delta = combine((omega, l_m), (omega, l_theta), rule="sum")
-    mag = l_delta[1] if isinstance(l_delta, tuple) else np.asarray(l_delta)
-    wf = fit_weight(omega, mag, order=3)
-    W = wf.weight if hasattr(wf, "weight") else wf
-    ctx["omega_w"], ctx["l_m"], ctx["l_theta"], ctx["l_delta"] = omega, l_m, l_theta, mag
+    sd, cf = ctx["fb_sd"], ctx["fb_conf"]
+    w = np.asarray(sd.omega)
+    l_sd = _fill_low(w, sd.bound)
+    l_cf = _fill_low(w, cf.bound)
+    # the invalidation part: the data bound, not below the estimator's confidence radius, nor below the
+    # certified time-domain level gamma_min where the data excite the plant (the band of the GBN, >= 3e-4 rad/s)
+    l_m = np.maximum(l_sd, l_cf)
+    l_m = np.maximum(l_m, np.where(w >= 3e-4, ctx["gamma_min"], 0.0))
+    l_m = np.minimum(_envelope(w, l_m), L_CEILING)
+    l_theta = sysid.delay_bound(w, sysid.paper.DELAY_MAX)
+    l_delta = combine(l_m, l_theta, rule="sum")
+    fit = w <= W_FIT_MAX
+    wf = fit_weight(w[fit], l_delta[fit], order=4)
+    W = wf.weight
+    ctx["omega_w"], ctx["l_m"], ctx["l_theta"], ctx["l_delta"] = w, l_m, l_theta, l_delta
+    ctx["l_sd"], ctx["l_cf"] = l_sd, l_cf
     ctx["weight"] = W
     ctx["weight_fit"] = wf
-    at = {f"{w:g}": float(_mag(W, np.array([w]))[0]) for w in WEIGHT_AT}
+    at = {f"{x:g}": float(_mag(W, np.array([x]))[0]) for x in WEIGHT_AT}
     ctx["weight_at"] = at
-    return "|l_Delta| = " + ", ".join(f"{v:.3g} at {k} rad/s" for k, v in at.items())
+    ctx["weight_overbound"] = float(wf.overbound)
+    return ("|l_Delta| = " + ", ".join(f"{v:.3g} at {k} rad/s" for k, v in at.items())
+            + f" (4th-order fit, over-bound {wf.overbound:.0%})")
 
 
 def stage_qparam(ctx):
@@ -283,54 +378,56 @@ def stage_qparam(ctx):
     kw = {}
     if ctx["quick"]:
         kw = dict(time_grid=np.linspace(0, 30000.0, 1001))
-    res = qparam(ctx["Gs"], weight=ctx["weight"], **kw)
+    res = qparam(ctx["G"], weight=ctx["weight"], scaling=(ctx["L"], ctx["R"]), **kw)
     ctx["k0"] = res
-    return f"K0 order {res.order}, ISE {res.ise:.4g}, peak |u_s| {res.u_peak:.3g}, rs_index {res.rs_index:.3g}"
+    return (f"K0 order {res.order} (minimal {res.order_minimal}), ISE {res.ise:.4g}, peak |u_s| {res.u_peak:.3g}, "
+            f"rs_index {res.rs_index:.3g}")
 
 
 def stage_pi(ctx):
     import design
+    import sysid
 
     reduce_pi = _need(design, "reduce_pi", "design/")
-    res = reduce_pi(ctx["Gs"], ctx["k0"].controller, weight=ctx["weight"])
+    kw = {}
+    if ctx["quick"]:
+        kw = dict(time_grid=np.linspace(0, 30000.0, 1001), check_time_grid=np.linspace(0, 30000.0, 3001))
+    res = reduce_pi(ctx["G"], ctx["k0"], weight=ctx["weight"], scaling=(ctx["L"], ctx["R"]),
+                    reference=sysid.paper.pi_controller(), **kw)
     ctx["pi_result"] = res
-    Ks = res.controller
-    ctx["Ks_pi"] = Ks
-    ctx["K_pi"] = _unscale_controller(Ks, ctx["L"], ctx["R"])
-    kp, ki = _pi_gains(ctx["K_pi"])
-    ctx["kp"], ctx["ki"] = kp, ki
-    return f"PI (unscaled) kp = {np.round(kp, 4).tolist()}, ki = {np.array2string(ki, precision=3)}; " \
-           f"Enns index {float(res.enns_index):.3g}"
+    ctx["K_pi"] = res.controller
+    ctx["Ks_pi"] = _sandwich(res.controller, np.linalg.inv(ctx["R"]), np.linalg.inv(ctx["L"]))
+    ctx["kp"], ctx["ki"] = np.asarray(res.kp), np.asarray(res.ki)
+    return (f"PI ({res.stage}) kp = {np.round(ctx['kp'], 4).tolist()}, a = "
+            f"{np.array2string(np.asarray(res.a), precision=2)}; Enns index {float(res.enns_index):.3g}")
 
 
 def stage_check(ctx):
     import design
     import sysid
 
-    L, R = ctx["L"], ctx["R"]
-    W = ctx["weight"]
+    pi = ctx["pi_result"]
+    ctx["check_k0"], ctx["check_pi"], ctx["check_paper"] = pi.check_K0, pi.check, pi.reference_check
     t = np.linspace(0, 30000.0, 3001 if ctx["quick"] else 30001)
-    kw = dict(scaling=(L, R), time_grid=t)
-    Kk0 = _unscale_controller(ctx["k0"].controller, L, R)
-    ctx["check_k0"] = design.check(ctx["G"], Kk0, W, name="K0", **kw)
-    ctx["check_pi"] = design.check(ctx["G"], ctx["K_pi"], W, name="PI", **kw)
-    ctx["check_paper"] = design.check(ctx["G"], sysid.paper.pi_controller(), W, name="paper PI (eq. 22)", **kw)
-    ctx["check_paper_eq19"] = design.check(sysid.paper.plant(), sysid.paper.pi_controller(), W,
-                                           name="paper PI on eq. (19)", **kw)
-    c = ctx["check_pi"]
-    return (f"PI on identified model: stable {c.stable}, ISE {c.ise:.4g} ({c.ise / ctx['check_k0'].ise:.2f} x K0), "
-            f"peak |u_s| {c.u_peak:.3g}, rs_index {c.rs_index:.3g}")
+    ctx["check_paper_eq19"] = design.check(sysid.paper.plant(), sysid.paper.pi_controller(), ctx["weight"],
+                                           scaling=(ctx["L"], ctx["R"]), time_grid=t,
+                                           name="paper PI on eq. (19)")
+    c, k0 = ctx["check_pi"], ctx["check_k0"]
+    return (f"PI on identified model: stable {c.stable}, ISE {c.ise:.4g} ({c.ise / k0.ise:.2f} x K0 {k0.ise:.4g}), "
+            f"peak |u_s| {c.u_peak:.3g}, rs_index {c.rs_index:.3g}; paper PI: ISE {ctx['check_paper'].ise:.4g}, "
+            f"rs_index {ctx['check_paper'].rs_index:.3g}")
 
 
 def stage_closed_loop(ctx):
-    gen = _generator()
-    ctx["cl_pi"] = gen.simulate_closed_loop(ctx["K_pi"])
     import sysid
 
+    gen = _generator()
+    ctx["cl_pi"] = gen.simulate_closed_loop(ctx["K_pi"])
     ctx["cl_paper"] = gen.simulate_closed_loop(sysid.paper.pi_controller())
     c = ctx["cl_pi"]
     return (f"PI on the surrogate: stable {c.stable}, peak |u_s| {c.u_s_peak_setpoint:.3g} (setpoint phase), "
-            f"{c.u_s_peak:.3g} (whole run); paper PI: stable {ctx['cl_paper'].stable}")
+            f"{c.u_s_peak:.3g} (whole run); paper PI: stable {ctx['cl_paper'].stable}, "
+            f"{ctx['cl_paper'].u_s_peak_setpoint:.3g}")
 
 
 # ------------------------------------------------------------------------------------------------ outputs
