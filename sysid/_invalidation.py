@@ -73,6 +73,7 @@ __all__ = ["invalidate", "invalidation_curve", "frequency_bounds", "FrequencyBou
            "ConsistencyCertificate", "InvalidationWitness", "FrequencyBounds"]
 
 _RELAX = 1.6
+_BETA = 10.0
 _STRUCTURES = ("output-multiplicative", "additive", "input-multiplicative")
 
 
@@ -100,17 +101,6 @@ def _markov(ss, n: int) -> np.ndarray:
         out[k] = C @ X
         X = A @ X
     return out
-
-
-def _circ_norm_bound(seq: np.ndarray, n_fft: int) -> float:
-    """``max_k sigma_max(DFT(seq)_k)``: an upper bound of the finite-section Toeplitz norm when ``n_fft >= 2N-1``.
-
-    *seq* has shape (L, p, q) with ``L <= n_fft - N + 1``.
-    """
-    F = scipy.fft.fft(seq, n_fft, axis=0)
-    if F.shape[1] == 1 or F.shape[2] == 1:
-        return float(np.sqrt(np.max(np.sum(np.abs(F) ** 2, axis=(1, 2)))))
-    return float(np.max(np.linalg.svd(F, compute_uv=False)[:, 0]))
 
 
 class _Operator:
@@ -169,18 +159,55 @@ class _Operator:
         return r - self.adjoint(self._msolve(self.apply(r)))
 
 
+def _gram2(F):
+    """For blocks with min(p, q) == 2: the 2x2 Gram matrices (a, b, d) = ([[a, b], [b*, d]]) and eigenvalues."""
+    if F.shape[2] == 2:  # F^H F
+        a = np.sum(np.abs(F[:, :, 0]) ** 2, axis=1)
+        d = np.sum(np.abs(F[:, :, 1]) ** 2, axis=1)
+        b = np.sum(np.conj(F[:, :, 0]) * F[:, :, 1], axis=1)
+    else:                # F F^H
+        a = np.sum(np.abs(F[:, 0, :]) ** 2, axis=1)
+        d = np.sum(np.abs(F[:, 1, :]) ** 2, axis=1)
+        b = np.sum(F[:, 0, :] * np.conj(F[:, 1, :]), axis=1)
+    root = np.sqrt((a - d) ** 2 + 4 * np.abs(b) ** 2)
+    l1 = 0.5 * (a + d + root)
+    l2 = np.maximum(0.5 * (a + d - root), 0.0)
+    return a, b, d, l1, l2
+
+
+def _block_sigmas(F) -> np.ndarray:
+    """All singular values of the blocks F (n, p, q), shape (n, min(p, q))."""
+    p, q = F.shape[1], F.shape[2]
+    if p == 1 or q == 1:
+        return np.sqrt(np.sum(np.abs(F) ** 2, axis=(1, 2)))[:, None]
+    if min(p, q) == 2:
+        _, _, _, l1, l2 = _gram2(F)
+        return np.sqrt(np.column_stack([l1, l2]))
+    return np.linalg.svd(F, compute_uv=False)
+
+
+def _circ_norm_bound(seq: np.ndarray, n_fft: int) -> float:
+    """``max_k sigma_max(DFT(seq)_k)``: an upper bound of the finite-section Toeplitz norm when ``n_fft >= 2N-1``.
+
+    *seq* has shape (L, p, q) with ``L <= n_fft - N + 1``.
+    """
+    F = scipy.fft.fft(seq, n_fft, axis=0)
+    return float(np.max(_block_sigmas(F)[:, 0]))
+
+
 def _prox_max_sigma(q: np.ndarray, tau: float, K: int):
-    """prox of ``tau * max_k sigma_max(F_k)`` (F = fft of *q* along axis 0, metric of the time domain)."""
+    """prox of ``tau * max_k sigma_max(F_k)`` (F = fft of *q* along axis 0, metric of the time domain).
+
+    All singular values of all blocks are clipped at the level ``t`` with ``sum (sigma - t)_+ = tau K``
+    (the prox of a spectral norm is the identity minus the projection on the nuclear-norm ball; Parseval gives
+    the factor ``K``).  2x2 (and 2xq) blocks use the closed-form Gram eigenvalues: ``F <- F f(F^H F)`` with
+    ``f(lambda) = min(1, t / sqrt(lambda))`` by Sylvester interpolation.
+    """
     F = scipy.fft.fft(q, axis=0)
     p, qq = F.shape[1], F.shape[2]
     t_tau = tau * K  # Parseval: ||F||^2 = K ||q||^2
-    if p == 1 or qq == 1:
-        s = np.sqrt(np.sum(np.abs(F) ** 2, axis=(1, 2)))
-        sv = s
-    else:
-        U, sv, Vh = np.linalg.svd(F, full_matrices=False)
-        s = sv.reshape(-1)
-    srt = np.sort(s.reshape(-1))[::-1]
+    sig = _block_sigmas(F)
+    srt = np.sort(sig.reshape(-1))[::-1]
     cs = np.cumsum(srt)
     if cs[-1] <= t_tau:
         return np.zeros_like(q), 0.0
@@ -189,9 +216,31 @@ def _prox_max_sigma(q: np.ndarray, tau: float, K: int):
     j = np.nonzero(srt > ts)[0][-1]
     t = max(float(ts[j]), 0.0)
     if p == 1 or qq == 1:
-        fac = np.minimum(1.0, t / np.maximum(sv, 1e-300))
+        fac = np.minimum(1.0, t / np.maximum(sig[:, 0], 1e-300))
         Fn = F * fac[:, None, None]
+    elif min(p, qq) == 2:
+        a, b, d, l1, l2 = _gram2(F)
+        s1, s2 = np.sqrt(l1), np.sqrt(l2)
+        f1 = np.minimum(1.0, t / np.maximum(s1, 1e-300))
+        f2 = np.minimum(1.0, t / np.maximum(s2, 1e-300))
+        gap = l1 - l2
+        close = gap <= 1e-9 * np.maximum(l1, 1e-300)
+        deriv = np.where(s1 > t, -0.5 * t / np.maximum(l1 * s1, 1e-300), 0.0)
+        c1 = np.where(close, deriv, (f1 - f2) / np.where(close, 1.0, gap))
+        c0 = f1 - c1 * l1
+        # g = c0 I + c1 Gram
+        g00 = c0 + c1 * a
+        g11 = c0 + c1 * d
+        g01 = c1 * b
+        Fn = np.empty_like(F)
+        if qq == 2:   # F g, Gram = F^H F = [[a, b], [b*, d]]
+            Fn[:, :, 0] = F[:, :, 0] * g00[:, None] + F[:, :, 1] * np.conj(g01)[:, None]
+            Fn[:, :, 1] = F[:, :, 0] * g01[:, None] + F[:, :, 1] * g11[:, None]
+        else:         # g F, Gram = F F^H = [[a, b], [b*, d]]
+            Fn[:, 0, :] = g00[:, None] * F[:, 0, :] + g01[:, None] * F[:, 1, :]
+            Fn[:, 1, :] = np.conj(g01)[:, None] * F[:, 0, :] + g11[:, None] * F[:, 1, :]
     else:
+        U, sv, Vh = np.linalg.svd(F, full_matrices=False)
         Fn = np.einsum("kij,kj,kjl->kil", U, np.minimum(sv, t), Vh)
     return scipy.fft.ifft(Fn, axis=0).real, t
 
@@ -489,7 +538,7 @@ def _admm(op: _Operator, v, alpha, K, max_iter, tol, state=None):
         if it % 10 == 0:
             pri = math.sqrt(np.sum(r1 ** 2) + np.sum(r2 ** 2))
             dua = rho * math.sqrt(np.sum((g - g_old) ** 2) + np.sum((d - d_old) ** 2))
-            scale = max(np.linalg.norm(Ex), np.linalg.norm(v), 1e-300)
+            scale = max(np.linalg.norm(Ex), np.linalg.norm(v) / _BETA, 1e-300)
             gscale = max(last if np.isfinite(last) else 0.0, 1e-3 * g_triv)
             if pri > 10 * dua:
                 rho *= 2.0
@@ -518,14 +567,20 @@ def _solve(v, z, p, TG, cG, alpha, *, n_fft, tol, max_iter, state=None):
     cz = float(np.sqrt(np.max(np.sum(np.abs(scipy.fft.fft(z, scipy.fft.next_fast_len(2 * N), axis=0)) ** 2,
                                       axis=1))))
     c = cz * cG
-    zs = z / cz
+    # ||Z|| <= 1 after dividing by c; the data-fit block is then weighted by _BETA (z, v, alpha all times
+    # _BETA: the same problem, the same h), which makes ADMM reach the noise ball far sooner
+    zs = z * (_BETA / cz)
     TGs = None if TG is None else TG / cG
     op = _Operator(zs, p, TGs)
+    v = v * _BETA
+    alpha = alpha * _BETA
     K = n_fft if n_fft is not None else scipy.fft.next_fast_len(4 * N)
     if K < 2 * N - 1:
         raise ValueError(f"n_fft must be >= 2 N - 1 = {2 * N - 1}, got {K}")
     x, iters, state = _admm(op, v, alpha, K, max_iter, tol, state)
-    dres = v - op.apply(x[:N])
+    dres = (v - op.apply(x[:N])) / _BETA
+    v = v / _BETA
+    alpha = alpha / _BETA
     dnorm = float(np.linalg.norm(dres))
     ok = dnorm <= alpha * (1 + 1e-9) + 1e-12 * np.linalg.norm(v)
     status = "converged" if iters < max_iter else "max_iter"
@@ -535,12 +590,12 @@ def _solve(v, z, p, TG, cG, alpha, *, n_fft, tol, max_iter, state=None):
     gam = _circ_norm_bound(x, K) / c
     markov = x / c
     cert = ConsistencyCertificate(markov=markov, noise=dres, gamma=gam, noise_norm=dnorm, noise_bound=alpha,
-                                  residual=float(np.linalg.norm(v - op.apply(x[:N]) - dres)))
+                                  residual=float(np.linalg.norm(v - op.apply(x[:N]) / _BETA - dres)))
     return gam, cert, iters, status, K, state
 
 
 def invalidate(model, data, *, structure: str = "output-multiplicative", weight=None, noise_bound=0.0,
-               tol: float = 1e-5, max_iter: int = 20000, n_fft: int | None = None) -> InvalidationResult:
+               tol: float = 1e-4, max_iter: int = 20000, n_fft: int | None = None) -> InvalidationResult:
     """Smallest uncertainty level at which the data do not invalidate the model (Poolla et al. 1994).
 
     Parameters
@@ -593,7 +648,7 @@ def invalidate(model, data, *, structure: str = "output-multiplicative", weight=
 
 
 def invalidation_curve(model, data, noise_bounds, *, structure: str = "output-multiplicative", weight=None,
-                       tol: float = 1e-5, max_iter: int = 20000, n_fft: int | None = None) -> InvalidationCurve:
+                       tol: float = 1e-4, max_iter: int = 20000, n_fft: int | None = None) -> InvalidationCurve:
     """``gamma_min`` against the noise bound (method.md §5: report the curve, pick alpha from a noise estimate).
 
     The runs are warm-started from one another, from the largest bound down.

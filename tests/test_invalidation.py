@@ -175,7 +175,7 @@ def test_bad_input():
 def test_property_true_delta_is_consistent(gain, seed):
     """The perturbation that made the data is admissible, so gamma_min <= its norm (up to the tolerance)."""
     G, data, alpha = siso_case(60, seed=seed, gain=gain)
-    r = sysid.invalidate(G, data, noise_bound=alpha, tol=1e-3)
+    r = sysid.invalidate(G, data, noise_bound=alpha)
     assert r.gamma_lower <= r.gamma_min <= gain * (1 + 2e-3)
 
 
