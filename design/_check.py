@@ -301,7 +301,7 @@ def check(plant, controller, weight=None, *, scaling=None, time_grid=None, omega
 
     Examples
     --------
-    >>> import sysid, design
+    >>> import numpy as np, sysid, design
     >>> r = design.check(sysid.paper.plant(), sysid.paper.pi_controller(), sysid.delay_weight(170, 3),
     ...                  scaling=sysid.paper.scaling(), time_grid=np.linspace(0, 30000, 3001))
     >>> r.stable, round(r.rs_index, 2)

@@ -560,7 +560,7 @@ def _refine(Gs, theta0, params_to_k, W, t, h, w_dense, u_max, cw, margin, min_de
     scale = max(abs(f0[0]), 1.0) if f0[0] < 1e5 else 1e3
     cons = [{"type": "ineq", "fun": lambda th, k=k: evaluate(th)[k] * (1e6 if k == 3 else 1.0)} for k in (1, 2, 3)]
     res = scipy.optimize.minimize(lambda th: evaluate(th)[0] / scale, theta0, method="SLSQP", constraints=cons,
-                                  options={"maxiter": max_iter, "ftol": 1e-9})
+                                  options={"maxiter": max_iter, "ftol": 1e-7})
     theta = np.asarray(res.x, float)
     fin = evaluate(theta)
     info = {"refine_method": "SLSQP", "refine_success": bool(res.success), "refine_message": str(res.message),
