@@ -211,31 +211,33 @@ def obf_basis(poles, dt=True, *, domain: str = "z") -> control.StateSpace:
 
 
 def _channel_regressors(u: np.ndarray, sections: list[_Section], *, allpass_out: bool = False, out=None):
-    """Basis states driven by the signal *u* (1-D, zero initial state), shape (len(u), n_states); with
-    *allpass_out* also the output of the inner function (the signal that drives the next section)."""
+    """Basis states driven by the signal *u* (1-D, zero initial state), shape (len(u), n_states), written into
+    *out* when given; with *allpass_out* also the output of the inner function (the signal that drives the next
+    section)."""
+    n_states = sum(s.order for s in sections)
+    X = np.empty((len(u), n_states)) if out is None else out
     w = u
-    cols = []
+    k = 0
     for s in sections:
         if s.order == 1:
             xc = scipy.signal.lfilter([0.0, 1.0], s.den, w)
-            cols.append(xc * s.B[0, 0])
+            np.multiply(xc, s.B[0, 0], out=X[:, k])
             w = s.Cc[0] * xc + s.D * w
+            k += 1
         else:
             xc1 = scipy.signal.lfilter([0.0, 1.0], s.den, w)
-            xc2 = np.empty_like(xc1)
-            xc2[0] = 0.0
-            xc2[1:] = xc1[:-1]
             t = s.T
-            x1 = xc1 / t[0, 0]
-            x2 = (xc2 - t[1, 0] * x1) / t[1, 1]
-            cols += [x1, x2]
-            w = s.Cc[0] * xc1 + s.Cc[1] * xc2 + s.D * w
-    if out is not None:
-        for k, c in enumerate(cols):
-            out[:, k] = c
-        X = out
-    else:
-        X = np.column_stack(cols) if cols else np.zeros((len(u), 0))
+            x1 = X[:, k]
+            x2 = X[:, k + 1]
+            np.divide(xc1, t[0, 0], out=x1)
+            x2[0] = 0.0
+            x2[1:] = xc1[:-1]                     # xc2 = xc1 delayed by one sample
+            w_new = s.Cc[0] * xc1 + s.D * w
+            w_new[1:] += s.Cc[1] * xc1[:-1]
+            x2 -= t[1, 0] * x1
+            x2 /= t[1, 1]
+            w = w_new
+            k += 2
     return (X, w) if allpass_out else X
 
 
