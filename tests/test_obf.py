@@ -337,3 +337,26 @@ def test_ill_conditioning_is_warned():
     y = rng.standard_normal((60, 1))
     with pytest.warns(IllConditionedWarning, match="ill-conditioned"):
         sysid.estimate_obf(sysid.IOData(y=y, u=u, dt=1.0), poles=[0.9999] * 6)
+
+
+def test_highpass_transient_nuisance_regressors():
+    """An offset left in the data becomes, after the paper's highpass GF, a slowly decaying transient; the
+    estimator's nuisance regressors (free-response modes of the recorded filter) absorb it."""
+    Gc = control.tf([0.002], [1, 0.004])                    # tau = 250 s
+    dt = 60.0
+    Gd = control.sample_system(control.ss(Gc), dt, method="zoh")
+    u = sysid.gbn(1500, 1, p_switch=0.1, rng=_rng(13))
+    y = sysid._lti.simulate(Gd, u) + 0.3                      # residual offset c = 0.3
+    d = sysid.highpass(sysid.IOData(y=y, u=u, dt=dt))
+    xi = [float(np.exp(-0.004 * dt))]
+    w = np.logspace(-4, -2, 20)
+    G_true = sysid._lti.freqresp(Gd, w)
+    with_nuis = sysid.estimate_obf(d, poles=xi)
+    without = sysid.estimate_obf(d, poles=xi, transient="none")
+    assert with_nuis.history[-1]["transient"] == "nuisance"
+    err_with = _rel_err(sysid._lti.freqresp(with_nuis.model, w), G_true)
+    err_without = _rel_err(sysid._lti.freqresp(without.model, w), G_true)
+    assert err_with < 1e-3 < err_without
+    dropped = sysid.estimate_obf(d, poles=xi, transient=400)
+    assert dropped.history[-1]["transient"] == "discard"
+    assert _rel_err(sysid._lti.freqresp(dropped.model, w), G_true) < err_without
