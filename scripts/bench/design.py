@@ -57,7 +57,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore", UserWarning)
 
-    t_design, t_pi, t_base = [], [], []
+    other = "cuts" if args.method == "sdp" else "sdp"
+    t_design, t_pi, t_base, t_other = [], [], [], []
     k0 = pi = None
     for _ in range(args.repeat):
         t0 = time.perf_counter()
@@ -67,11 +68,14 @@ def main(argv=None):
         k0 = run_design(args.method)
         t_design.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
+        k0_other = run_design(other)
+        t_other.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
         pi = design.reduce_pi(sysid.paper.plant(), k0, weight=sysid.delay_weight(sysid.paper.DELAY_MAX, 3),
                               reference=sysid.paper.pi_controller())
         t_pi.append(time.perf_counter() - t0)
 
-    med_d, med_pi, med_b = (statistics.median(v) for v in (t_design, t_pi, t_base))
+    med_d, med_pi, med_b, med_o = (statistics.median(v) for v in (t_design, t_pi, t_base, t_other))
     ck, cp_, cr = pi.check_K0, pi.check, pi.reference_check
     targets = {
         "K0 stabilises the plant": bool(k0.stable),
@@ -91,6 +95,9 @@ def main(argv=None):
         "time_reduce_pi_s": {"median": med_pi, "runs": t_pi},
         "time_baseline_unconstrained_s": {"median": med_b, "runs": t_base},
         "ratio_design_to_baseline": med_d / med_b,
+        f"time_design_{other}_s": {"median": med_o, "runs": t_other},
+        f"K0_{other}": {"ise": k0_other.ise, "u_peak_fine": k0_other.u_peak_fine, "rs_index": k0_other.rs_index,
+                        "n_solves": k0_other.n_solves, "n_cuts": k0_other.n_cuts, "stable": k0_other.stable},
         "K0": k0.as_dict(),
         "K0_check": ck.as_dict(),
         "PI": pi.as_dict(),
@@ -104,6 +111,8 @@ def main(argv=None):
     print()
     print(f"design time median {med_d:.2f} s over {args.repeat} runs ({', '.join(f'{v:.1f}' for v in t_design)}); "
           f"reduce_pi median {med_pi:.2f} s; baseline (unconstrained) {med_b:.2f} s; ratio {med_d / med_b:.2f}")
+    print(f"method {other}: median {med_o:.2f} s, ISE {k0_other.ise:.2f}, {k0_other.n_solves} solves, "
+          f"{k0_other.n_cuts} cuts, rs_index {k0_other.rs_index:.4f}, u_peak_fine {k0_other.u_peak_fine:.4f}")
     for k, v in targets.items():
         print(f"  [{'ok' if v else 'FAIL'}] {k}")
     path = Path(args.json)
