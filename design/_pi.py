@@ -179,6 +179,7 @@ class PIResult:
             f"fit {self.enns_index_fit:.3g}, returned PI {self.enns_index:.3g}"
             + ("" if self.enns_index_min is None else f", smallest reachable by a PI {self.enns_index_min:.3g}")
             + (" -> condition met" if self.enns_met else " -> condition NOT met; stability certified directly"),
+            self._premise_line(),
             f"  {'controller':<22s} {'stable':<6s} {'max Re p':>10s} {'|u|pk':>7s} {'ISE':>9s} {'rs':>7s} {'Enns':>7s}",
         ]
         if self.check_K0 is not None:
@@ -190,6 +191,15 @@ class PIResult:
         if self.check_K0 is not None:
             lines.append(f"  ISE ratio to K0: {self.check.ise / self.check_K0.ise:.3f}")
         return "\n".join(lines)
+
+    def _premise_line(self) -> str:
+        p = self.refine_info.get("enns_premise")
+        if not p:
+            return "  (Enns premise not evaluated)"
+        return (f"  Enns' lemma premise (same number of closed-RHP controller poles): K0 has "
+                f"{p['K0_closed_rhp_poles']}, the PI {p['PI_closed_rhp_poles']} (integrators) -> "
+                + ("holds" if p["same_count"] else "does NOT hold, so the index is a heuristic here; "
+                   "stability is certified directly"))
 
     def to_dataframe(self) -> pd.DataFrame:
         """One row per controller evaluated (K0, fit, returned PI, reference) with the check's figures."""
@@ -364,13 +374,20 @@ def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scali
         dK = kp[None] + ki[None] / se[:, None, None] - K0e
         return float(np.max(sigma_max(SG @ dK)))
 
+    # premise of Enns' lemma: K and K0 with the same number of closed right-half-plane poles (method.md §7 pitfall)
+    k0_poles = np.linalg.eigvals(np.asarray(K0s.A, dtype=float)) if K0s.nstates else np.zeros(0)
+    n_rhp_k0 = int(np.sum(k0_poles.real >= 0))
+    premise = {"K0_closed_rhp_poles": n_rhp_k0, "PI_closed_rhp_poles": ny,
+               "K0_rhp_poles": [[float(p.real), float(p.imag)] for p in k0_poles[k0_poles.real >= 0]],
+               "same_count": n_rhp_k0 == ny}
+
     theta_fit = np.linalg.lstsq(Ar, br, rcond=None)[0]
     enns_fit = enns(*params_to_k(theta_fit))
     enns_min = None
     th_min_start = None
     stage = "fit"
     theta = theta_fit
-    info = {"fit_unconstrained_enns_index": enns_fit}
+    info = {"fit_unconstrained_enns_index": enns_fit, "enns_premise": premise}
 
     if stability == "enns":
         # exact convex programme in the 8 parameters: sigma_max of the real embedding at each grid point,
