@@ -62,6 +62,7 @@ import numpy as np
 import pandas as pd
 import scipy.fft
 import scipy.linalg
+import scipy.linalg.lapack
 import control
 
 from ._data import IOData, as_experiments
@@ -115,16 +116,22 @@ class _Operator:
         self.znorm = float(np.linalg.norm(z))
         N = self.N
         # P = sum_j T_zj T_zj^T  (N x N), dense once
-        P = np.zeros((N, N))
-        for j in range(self.q):
-            T = scipy.linalg.toeplitz(z[:, j], np.zeros(N))
-            P += T @ T.T
+        # (T_z T_z^T)_{a,b} = sum_{k <= min(a,b)} z_{a-k} . z_{b-k}: running sums along the diagonals, O(N^2)
+        P = np.empty((N, N))
+        for off in range(N):
+            run = np.cumsum(np.sum(z[off:] * z[:N - off], axis=1))
+            idx = np.arange(N - off)
+            P[idx + off, idx] = run
+            P[idx, idx + off] = run
         if TG is None:
             M = np.eye(N) + P
         else:
             big = np.kron(P, np.eye(p)) if p > 1 else P  # time-major ordering (t*p + i)
             M = np.eye(TG.shape[0]) + TG @ big @ TG.T
-        self.cho = scipy.linalg.cho_factor(M, lower=True, check_finite=False)
+        fac, info = scipy.linalg.lapack.dpotrf(np.asfortranarray(M), lower=1, overwrite_a=1)
+        if info != 0:
+            raise SolverError(f"Cholesky factorisation of I + Z Z^T failed (LAPACK dpotrf info {info})")
+        self.fac = fac
 
     def conv(self, h: np.ndarray) -> np.ndarray:
         """h (N, p, q) -> w (N, p): w_i = sum_j T_zj h_ij."""
@@ -150,9 +157,12 @@ class _Operator:
         return self.conv_t(w)
 
     def _msolve(self, y):
-        if self.TG is None:
-            return scipy.linalg.cho_solve(self.cho, y, check_finite=False)
-        return scipy.linalg.cho_solve(self.cho, y.reshape(-1), check_finite=False).reshape(y.shape)
+        # LAPACK potrs on the Fortran-ordered factor directly (scipy's cho_solve wrapper copied the factor)
+        rhs = np.asfortranarray(y if self.TG is None else y.reshape(-1, 1))
+        x, info = scipy.linalg.lapack.dpotrs(self.fac, rhs, lower=1)
+        if info != 0:
+            raise SolverError(f"triangular solve failed (LAPACK dpotrs info {info})")
+        return x.reshape(y.shape)
 
     def solve_normal(self, r):
         """``(I + Z^T Z)^{-1} r`` by Woodbury: ``r - Z^T (I + Z Z^T)^{-1} Z r``."""

@@ -229,3 +229,19 @@ def test_cli_uncertainty_end_to_end(tmp_path, capsys):
     rc = main(["uncertainty", str(tmp_path / "m.json"), str(tmp_path / "d.csv"), "--time", "time",
                "--noise-bound", "-1", "-o", str(tmp_path / "x.json")])
     assert rc == 2 and not (tmp_path / "x.json").exists()
+
+
+def test_frequency_bounds_from_confidence_regions():
+    rng = np.random.default_rng(0)
+    n = 600
+    u = gbn(n, 0.1, rng)
+    y = scipy.signal.lfilter(B_G, A_G, u) + 0.01 * rng.standard_normal(n)
+    est = sysid.estimate_obf(IOData(y, u, 1.0), poles=[[0.65 + 0.17j, 0.65 - 0.17j]])
+    om = np.logspace(-2, 0.4, 8)
+    fb = sysid.frequency_bounds(None, omega=om, method="confidence", estimate=est, structure="additive")
+    fr = est.frequency_response(om, level=0.95)
+    from scipy.stats import chi2
+    radius = np.sqrt(chi2.ppf(0.95, 2) * np.linalg.eigvalsh(fr.cov[:, 0, 0])[:, -1])
+    np.testing.assert_allclose(fb.bound, radius, rtol=1e-10)
+    fm = sysid.frequency_bounds(None, omega=om, method="confidence", estimate=est)
+    np.testing.assert_allclose(fm.bound, radius / np.abs(fr.response[:, 0, 0]), rtol=1e-10)

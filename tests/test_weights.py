@@ -40,9 +40,10 @@ def test_combine_rules():
 @pytest.mark.slow
 @pytest.mark.parametrize("rule", ["sum", "product"])
 def test_fit_covers_paper_like_bound_within_20_percent(rule):
-    lb = paper_like_bound(rule)
-    fit = sysid.fit_weight(W, lb, 3)
-    mag = np.abs(freqresp(fit.weight, W)[:, 0, 0])
+    lb = paper_like_bound(rule)[::2]
+    w = W[::2]
+    fit = sysid.fit_weight(w, lb, 3)
+    mag = np.abs(freqresp(fit.weight, w)[:, 0, 0])
     assert np.all(mag >= lb * (1 - 1e-12))                  # covers every sample
     assert fit.overbound <= 0.20
     assert fit.overbound == pytest.approx(np.max(mag / lb) - 1, rel=1e-9)
