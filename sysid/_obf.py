@@ -396,12 +396,14 @@ class _Fit:
         """``(I - P_Phi) d`` for the kept rows of output group *g* (d: (n_kept, k))."""
         Pk = self.Phi[g][keep]
         R = self.R[g]
-        z = scipy.linalg.solve_triangular(R, Pk.T @ d, trans="T")
-        d -= Pk @ scipy.linalg.solve_triangular(R, z)
+        z = scipy.linalg.solve_triangular(R, scipy.linalg.solve_triangular(R, Pk.T @ d, trans="T"))
+        step = max(1, (1 << 22) // max(1, Pk.shape[1]))      # rows per block: bounded temporary memory
+        for a in range(0, Pk.shape[0], step):
+            d[a:a + step] -= Pk[a:a + step] @ z
         return d
 
 
-def _ls(prob: _Problem, sections_per_input, *, method: str = "qr") -> _Fit:
+def _ls(prob: _Problem, sections_per_input, *, method: str = "qr", keep_phi: bool = True) -> _Fit:
     """Least squares per output group.  ``method="qr"``: Householder QR (final estimates, covariance);
     ``"gram"``: Cholesky of the Gram matrix, used inside the pole search only (falls back to QR when the Gram
     matrix is badly conditioned).  Neither forms an inverse."""
@@ -410,7 +412,7 @@ def _ls(prob: _Problem, sections_per_input, *, method: str = "qr") -> _Fit:
     if len(prob.out_groups) == 1:
         # one delay pattern: write the regressors straight into the design matrix (no intermediate copies)
         row = prob.out_groups[0][1]
-        Phi1 = np.zeros((len(prob.Y), ncol))
+        Phi1 = np.zeros((len(prob.Y), ncol), order="F")
         c0 = np.cumsum([0] + [sum(s.order for s in ss) for ss in sections_per_input])
         for (a, b), u in zip(zip(prob.bounds[:-1], prob.bounds[1:]), prob.us):
             for j in range(u.shape[1]):
@@ -450,7 +452,8 @@ def _ls(prob: _Problem, sections_per_input, *, method: str = "qr") -> _Fit:
                 r = np.zeros((len(prob.Y), len(idx)))
                 r[keep] = Yk - Pk @ th
         if R is None:
-            Q, R = scipy.linalg.qr(Pk, mode="economic", check_finite=False)
+            # the final fit does not keep the design matrix: let QR overwrite it
+            Q, R = scipy.linalg.qr(Pk, mode="economic", check_finite=False, overwrite_a=not keep_phi)
             c = Q.T @ Yk
             th = scipy.linalg.solve_triangular(R, c)
             r = np.zeros((len(prob.Y), len(idx)))
@@ -458,7 +461,8 @@ def _ls(prob: _Problem, sections_per_input, *, method: str = "qr") -> _Fit:
         theta[idx] = th.T
         resid[:, idx] = r
         Rs.append(R)
-        Phis.append(Phi)
+        Phis.append(Phi if keep_phi else None)
+        del Phi, Pk
     return _Fit(theta, resid, Rs, Phis, used)
 
 
@@ -1098,9 +1102,9 @@ def estimate_obf(data, *, poles=None, n_poles=None, n_repeat: int = 1, delays=No
         experiment (a mode that does not settle within the record cannot be told from drift, and poles pushed
         towards z = 1 make the low-frequency gain arbitrary: method note section 3).
     search_samples : int
-        Automatic poles on long records: the stage-wise search runs on the leading *search_samples* samples; the
-        poles it picks are then refined on all the data, and further poles are added (on all the data) while the
-        criterion improves.  Default 4000.
+        Automatic poles on long records (more than 1.25 times this): the stage-wise search and the choice of the
+        order run on the leading *search_samples* samples; the poles picked are then refined on all the data.
+        Default 4000.
 
     Returns
     -------
@@ -1108,6 +1112,10 @@ def estimate_obf(data, *, poles=None, n_poles=None, n_repeat: int = 1, delays=No
 
     Notes
     -----
+    On real plant records the automatic order (an information criterion on the estimation data) can over-fit:
+    pick the order on separate validation data with :func:`sysid.select_order` (``criterion="validation"``)
+    and pass it as *n_poles*.
+
     Automatic poles (Van den Hof, Heuberger, Bokor 1995, section 6, made robust): a first output-error fit with
     twelve real poles spread over the time scales the record resolves sets the output weights (inverse residual
     standard deviations); then a stage-wise search starts from one pole per input and repeatedly appends the
@@ -1196,37 +1204,13 @@ def estimate_obf(data, *, poles=None, n_poles=None, n_repeat: int = 1, delays=No
         alpha, fit, secs, info = _refine_poles(prob, layout, alpha0, weights, max_iter=max_iter,
                                                tol=1e-7, min_rate=min_rate)
         n_iter_total = int(info["n_iter"] + n_sub_iter + sum(s["n_iter"] for s in stages))
-        extended = []
-        extend = False
-        if extend and sub is not prob and fixed_orders is None:
-            cur = dict(layout=layout, alpha=alpha, cost=info["cost"][-1])
-            crit_cur = _criterion_value(prob, cur, weights, criterion)
-            while True:
-                orders = [sum(k) for k in cur["layout"]]
-                cand = [j for j in range(n_u) if orders[j] < n_max]
-                if not cand:
-                    break
-                j, c = _best_new_pole(prob, cur["layout"], cur["alpha"], weights, cand,
-                                      np.geomspace(max(min_rate * 1.5, 1e-6), 2.0, 9))
-                lay2, al2 = _add_pole(cur["layout"], cur["alpha"], j, c)
-                al2, fit2, secs2, info2 = _refine_poles(prob, lay2, al2, weights, max_iter=max_iter, tol=1e-9,
-                                                        min_rate=min_rate)
-                n_iter_total += int(info2["n_iter"])
-                new = dict(layout=lay2, alpha=al2, cost=info2["cost"][-1])
-                crit_new = _criterion_value(prob, new, weights, criterion)
-                extended.append(dict(orders=[sum(k) for k in lay2], cost=new["cost"], criterion=crit_new,
-                                     n_iter=int(info2["n_iter"]), accepted=bool(crit_new < crit_cur)))
-                if crit_new >= crit_cur:
-                    break
-                cur, crit_cur, info = new, crit_new, info2
-                layout, alpha, fit, secs = lay2, al2, fit2, secs2
         poles_in = [_poles_from_groups(k, alpha[a:b]) for k, a, b in
                     zip(layout, np.cumsum([0] + [sum(k) for k in layout])[:-1],
                         np.cumsum([sum(k) for k in layout]))]
         search_info = dict(
             stages=[dict(orders=[sum(k) for k in s["layout"]], cost=s["cost"], criterion=c, n_iter=s["n_iter"])
                     for s, c in zip(stages, crits)],
-            picked=pick, n_iter=n_iter_total, search_samples=int(sub.keep.sum()), extension=extended,
+            picked=pick, n_iter=n_iter_total, search_samples=int(sub.keep.sum()),
             final_iterations=int(info["n_iter"]), status=info["status"], criterion=criterion)
     else:
         poles_in = _parse_poles(poles, n_u, dt, domain)
@@ -1240,7 +1224,7 @@ def _final_fit(exps, prob, poles_in, n_repeat, D, tinfo, weights, search_info, a
     ref = exps[0]
     n_y, n_u, dt = ref.n_outputs, ref.n_inputs, ref.dt
     secs = [_sections(np.tile(p, n_repeat)) for p in poles_in]
-    fit = _ls(prob, secs, method="qr")
+    fit = _ls(prob, secs, method="qr", keep_phi=False)
     keep = prob.keep
     n_keep = int(keep.sum())
     n_model = sum(sum(s.order for s in ss) for ss in secs)
