@@ -376,8 +376,9 @@ def stage_qparam(ctx):
 
     qparam = _need(design, "qparam_design", "design/")
     kw = {}
-    if ctx["quick"]:
-        kw = dict(time_grid=np.linspace(0, 30000.0, 1001))
+    if ctx["quick"]:       # coarser step-response grid and dense robust-stability grid (Table 1 otherwise)
+        kw = dict(time_grid=np.linspace(0, 30000.0, 601), dense_omega=np.logspace(-6, 1, 500),
+                  basis=dict(nb=10), freq_grid=np.logspace(-4, -1, 30))
     res = qparam(ctx["G"], weight=ctx["weight"], scaling=(ctx["L"], ctx["R"]), **kw)
     ctx["k0"] = res
     return (f"K0 order {res.order} (minimal {res.order_minimal}), ISE {res.ise:.4g}, peak |u_s| {res.u_peak:.3g}, "
@@ -391,15 +392,17 @@ def stage_pi(ctx):
     reduce_pi = _need(design, "reduce_pi", "design/")
     kw = {}
     if ctx["quick"]:
-        kw = dict(time_grid=np.linspace(0, 30000.0, 1001), check_time_grid=np.linspace(0, 30000.0, 3001))
+        kw = dict(check_time_grid=np.linspace(0, 30000.0, 3001), dense_omega=np.logspace(-6, 1, 500),
+                  max_refine_iterations=30)
     res = reduce_pi(ctx["G"], ctx["k0"], weight=ctx["weight"], scaling=(ctx["L"], ctx["R"]),
                     reference=sysid.paper.pi_controller(), **kw)
     ctx["pi_result"] = res
     ctx["K_pi"] = res.controller
     ctx["Ks_pi"] = _sandwich(res.controller, np.linalg.inv(ctx["R"]), np.linalg.inv(ctx["L"]))
     ctx["kp"], ctx["ki"] = np.asarray(res.kp), np.asarray(res.ki)
-    return (f"PI ({res.stage}) kp = {np.round(ctx['kp'], 4).tolist()}, a = "
-            f"{np.array2string(np.asarray(res.a), precision=2)}; Enns index {float(res.enns_index):.3g}")
+    a = np.asarray(res.a)
+    return (f"PI ({res.stage}) kp = [{', '.join(f'{v:.4g}' for v in ctx['kp'].ravel())}], a = "
+            f"[{', '.join(f'{v:.3g}' for v in a.ravel())}] rad/s; Enns index {float(res.enns_index):.3g}")
 
 
 def stage_check(ctx):
@@ -510,16 +513,16 @@ def _fig_steps(ctx, path):
 def _fig_bode(ctx, path):
     import matplotlib.pyplot as plt
 
-    w = np.logspace(-6, -1, 300)
+    w = np.logspace(-6, -1, 150)
     K0 = _freq(ctx["k0"].controller, w)
-    Kp = _freq(ctx["Ks_pi"], w)
+    Kp = _freq(ctx["K_pi"], w)
     fig, axs = plt.subplots(2, 2, figsize=(9, 6), sharex=True)
     for i in range(2):
         for j in range(2):
             ax = axs[i, j]
             ax.loglog(w, np.abs(K0[:, i, j]), label="K0")
             ax.loglog(w, np.abs(Kp[:, i, j]), "--", label="PI")
-            ax.set_title(f"K{i + 1}{j + 1} (scaled)", fontsize=9)
+            ax.set_title(f"K{i + 1}{j + 1} (unscaled)", fontsize=9)
             ax.grid(True, which="both", alpha=0.3)
     axs[0, 0].legend()
     for ax in axs[1]:
