@@ -136,8 +136,8 @@ def _as_basis(basis) -> QBasis:
 class AffineMaps:
     """The affine closed-loop maps of the Q-parametrisation (paper eqs. 9-10) on given grids.
 
-    Variables ``x`` are ordered ``x[j, k, l]`` (Q input j... i.e. Q_jk maps reference k to plant input j, basis l),
-    flattened C-style.  ``U[n, j, k, :] @ x`` is ``u_jk(t_n)``; ``Y[n, i, k, :] @ x`` is ``y_ik(t_n)``; the error is
+    Variables ``x`` are ordered ``x[j, k, l]`` (element ``Q_jk`` maps reference k to plant input j; basis function
+    l), flattened C-style.  ``U[n, j, k, :] @ x`` is ``u_jk(t_n)``; ``Y[n, i, k, :] @ x`` is ``y_ik(t_n)``; the error is
     ``e_ik = delta_ik - y_ik``; ``TF[m, i, k, :] @ x`` is ``T_ik(j w_m)``.
     """
 
@@ -535,7 +535,6 @@ def qparam_design(plant, *, weight=None, basis=None, time_grid=None, freq_grid=N
     Dsc = 1.0 / colnorm                      # x = Dsc * z
     Qr, Rr = np.linalg.qr(np.column_stack([P * Dsc[None, :], a_vec]), mode="reduced")
     R11, r1 = Rr[:nx, :nx], Rr[:nx, nx]
-    const = float(Rr[nx, nx] ** 2)
     sv = np.linalg.svd(R11, compute_uv=False)
     rho = ridge * sv[0]
     # actuator bound: candidate rows on the grid refine_factor times finer (it contains the design grid; the

@@ -140,9 +140,10 @@ def small_maps():
     return Gs, bas, t, omega, maps
 
 
-def test_affine_maps_match_closed_loop_simulation(small_maps):
+@pytest.mark.parametrize("seed", [7, 11, 23])
+def test_affine_maps_match_closed_loop_simulation(small_maps, seed):
     Gs, bas, t, omega, maps = small_maps
-    rng = np.random.default_rng(7)
+    rng = np.random.default_rng(seed)
     x = rng.normal(scale=0.3, size=maps.n_x)
     X = x.reshape(2, 2, bas.nb)
     K = _k0_statespace(_q_statespace(X, bas), Gs)
