@@ -544,7 +544,7 @@ def _slowest_rate(layout, alpha) -> float:
 
 
 def _refine_poles(prob: _Problem, layout, alpha0, weights, *, max_iter: int = 50, tol: float = 1e-7,
-                  min_rate: float = 0.0):
+                  min_rate: float = 0.0, abs_tol: float = 0.01):
     """Levenberg-Marquardt on the variable-projection output-error cost over the pole parameters.
 
     Safeguards: steps are limited to a factor e in each rate, the scaled Marquardt damping grows until the cost
@@ -588,16 +588,19 @@ def _refine_poles(prob: _Problem, layout, alpha0, weights, *, max_iter: int = 50
             status = "converged (no decrease)"
             break
         rel = (cost - ct) / cost
+        cost_before = cost
         alpha = trial
         cost = ct
         history.append(cost)
         lam = max(lam / 3.0, 1e-9)
-        r, (H, g), fit, secs = _vp_residual(prob, layout, alpha, weights, jacobian=True)
-        fit = None
-        if rel < tol:
+        if rel < tol or (cost_before - ct) < abs_tol:
+            # (the weighted cost is in units of the output noise variance: a decrease below abs_tol moves the
+            # poles by a negligible fraction of their standard error)
             status = "converged"
             break
-    return alpha, fit, secs, dict(n_iter=n_iter, status=status, cost=history)
+        r, (H, g), fit, secs = _vp_residual(prob, layout, alpha, weights, jacobian=True)
+        fit = None
+    return alpha, None, _layout_sections(layout, alpha), dict(n_iter=n_iter, status=status, cost=history)
 
 
 # ============================================================================================== initial poles
