@@ -322,3 +322,33 @@ def test_check_and_reduce_pi_dimension_mismatch():
         design.check(np.eye(2), sysid.paper.pi_controller())
     with pytest.raises(ValueError, match="weights"):
         design.reduce_pi(G, sysid.paper.pi_controller(), weights="magic")
+
+
+def test_reduce_pi_meets_enns_where_a_pi_can():
+    # K0 = a PI followed by a fast lag: a PI approximates it well, Enns' condition is imposed and met
+    G = control.tf([[[0.5], [0.1]], [[-0.2], [0.4]]], [[[100.0, 1.0], [50.0, 1.0]], [[80.0, 1.0], [120.0, 1.0]]])
+    kp = np.array([[1.2, -0.3], [0.4, 0.8]])
+    ki = np.array([[0.02, -0.001], [0.005, 0.01]])
+    lag = control.ss(-np.eye(2) / 2.0, np.eye(2) / 2.0, np.eye(2), np.zeros((2, 2)))   # 1/(2s+1) per channel
+    K0 = control.series(design.pi_statespace(kp, ki), lag)
+    r = design.reduce_pi(G, K0, omega=np.logspace(-3, 0, 30), time_grid=np.linspace(0, 600, 601),
+                         check_time_grid=np.linspace(0, 600, 601), u_max=50.0, refine=False)
+    assert r.enns_index_min < 1
+    assert r.stage == "enns-constrained fit"
+    assert r.enns_met and r.enns_index <= 0.98 + 1e-6
+    assert r.stable                         # as Enns' lemma guarantees (same integrators in K and K0)
+    assert r.refine_info["enns_premise"]["same_count"]
+
+
+@settings(max_examples=10, deadline=None)
+@given(st.floats(0.1, 10.0), st.floats(0.1, 10.0), st.floats(0.01, 1.0), st.floats(0.01, 1.0))
+def test_closed_loop_poles_do_not_depend_on_the_scaling(l1, l2, r1, r2):
+    # method.md §0: Gs Ks = L (G K) L^-1 is a similarity transform; |u| scales, the poles do not
+    G, K = sysid.paper.plant(), sysid.paper.pi_controller()
+    t = np.linspace(0, 2000, 201)
+    a = design.check(G, K, time_grid=t, omega=np.logspace(-4, -1, 50))
+    b = design.check(G, K, scaling=(np.diag([l1, l2]), np.diag([r1, r2])), time_grid=t,
+                     omega=np.logspace(-4, -1, 50))
+    pa, pb = np.sort_complex(a.poles), np.sort_complex(b.poles)
+    assert np.allclose(pa, pb, rtol=1e-6, atol=1e-9)
+    assert a.stable == b.stable
