@@ -636,8 +636,15 @@ def invalidate(model, data, *, structure: str = "output-multiplicative", weight=
 
     Notes
     -----
-    See the module docstring for what is computed and why the bracket is certified.  On the issue's synthetic
-    case (all-pass Delta of gain 0.3) ``gamma_min`` agrees with a dense cvxpy SDP to about 1e-5 relative.
+    See the module docstring for what is computed and why the bracket is certified.  Measured on the issue's
+    synthetic case (all-pass Delta of gain 0.3, GBN input, ||d|| = 1e-3 ||y||): N = 60, dense cvxpy SDP
+    0.299320; here 0.299421 at the default ``tol = 1e-4`` (3.4e-4 relative) and 0.299332 at ``tol = 1e-5``
+    (4e-5); N = 1000: ``[gamma_lower, gamma_min] = [0.29873, 0.29938]``.  A 2x2 record of N = 3000 takes about
+    16 s and 0.5 GB (``scripts/bench/invalidation.py``).
+
+    ``noise_bound = 0`` asks for exact deconvolution of measured data, which is ill-posed (method.md §5); the
+    iteration then usually ends without a certificate and raises :class:`SolverError`.  Use a positive bound, and
+    :func:`invalidation_curve` to see how ``gamma_min`` depends on it.
 
     References
     ----------

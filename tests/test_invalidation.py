@@ -245,3 +245,13 @@ def test_frequency_bounds_from_confidence_regions():
     np.testing.assert_allclose(fb.bound, radius, rtol=1e-10)
     fm = sysid.frequency_bounds(None, omega=om, method="confidence", estimate=est)
     np.testing.assert_allclose(fm.bound, radius / np.abs(fr.response[:, 0, 0]), rtol=1e-10)
+
+
+def test_weight_shape_scales_gamma():
+    """With the shape W = 2 the same data need half the level: gamma_min(W=2) = gamma_min(W=1) / 2."""
+    G, data, alpha = siso_case(80, seed=13)
+    r1 = sysid.invalidate(G, data, noise_bound=alpha)
+    r2 = sysid.invalidate(G, data, noise_bound=alpha, weight=control.tf([2.0], [1.0], 1.0))
+    assert r2.gamma_min == pytest.approx(r1.gamma_min / 2, rel=2e-3)
+    with pytest.raises(ValueError, match="SISO"):
+        sysid.invalidate(G, data, weight=control.tf([[[1.0], [1.0]]], [[[1.0], [1.0]]], 1.0))

@@ -63,6 +63,21 @@ def main(argv=None):
     from sysid import invalidate
 
     G, data, alpha = make_case(args.n)
+    # machine-speed baseline in the same process: Cholesky factor + 700 two-column solves of a 3000x3000 SPD
+    # matrix (the dominant linear algebra of one run)
+    import scipy.linalg.lapack as lapack
+
+    rng = np.random.default_rng(0)
+    A = rng.standard_normal((3000, 3000)) / 55.0
+    M = np.asfortranarray(np.eye(3000) + A @ A.T)
+    b = np.asfortranarray(rng.standard_normal((3000, 2)))
+    base = []
+    for _ in range(3):
+        t = time.perf_counter()
+        fac, _info = lapack.dpotrf(M, lower=1)
+        for _k in range(700):
+            lapack.dpotrs(fac, b, lower=1)
+        base.append(time.perf_counter() - t)
     times, res = [], None
     for _ in range(args.repeat):
         t = time.perf_counter()
@@ -72,11 +87,13 @@ def main(argv=None):
     out = {"n_samples": args.n, "n_outputs": 2, "structure": "output-multiplicative", "true_gain": 0.3,
            "gamma_min": res.gamma_min, "gamma_lower": res.gamma_lower, "iterations": res.iterations,
            "n_fft": res.n_fft, "seconds_median": statistics.median(times), "seconds_all": times,
-           "peak_rss_gb": peak_gb, "target_seconds": 30.0, "target_gb": 4.0,
+           "peak_rss_gb": peak_gb, "baseline_seconds": statistics.median(base),
+           "ratio_to_baseline": statistics.median(times) / statistics.median(base), "target_seconds": 30.0, "target_gb": 4.0,
            "met": statistics.median(times) <= 30.0 and peak_gb <= 4.0}
     print(res.summary())
     print(f"median time {out['seconds_median']:.2f} s over {args.repeat} runs (target <= 30 s); "
-          f"peak RSS {peak_gb:.2f} GB (target <= 4 GB)")
+          f"peak RSS {peak_gb:.2f} GB (target <= 4 GB); {out['ratio_to_baseline']:.2f} x the linear-algebra "
+          f"baseline ({out['baseline_seconds']:.2f} s)")
     path = Path(args.json)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(out, indent=1) + "\n")
