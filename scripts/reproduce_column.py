@@ -505,6 +505,8 @@ def _fig_steps(ctx, path):
     curves = [(c.t, c.y, c.u, c.name) for c in (ctx["check_k0"], ctx["check_pi"], ctx["check_paper"])]
     axs = plot_steps(curves)
     fig = np.asarray(axs).flat[0].figure
+    fig.set_size_inches(11, 10)
+    fig.tight_layout(rect=(0, 0, 1, 0.96))
     fig.suptitle("Closed-loop unit set-point steps on the identified model, scaled (cf. paper Fig. 7)")
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -583,14 +585,29 @@ def _report_dict(ctx):
                  "n_samples": ctx["data"].n_samples, "dt": ctx["data"].dt,
                  "delays_estimated_samples": ctx["delays_estimated"], "delay_compensated_s":
                      ctx["delay_samples"] * ctx["data"].dt},
-        "model": {"order": ctx["model_order"], "relH2_vs_eq19": ctx["relH2_scaled"],
+        "model": {"order": ctx["model_order"], "order_foe": ctx["order_foe"],
+                  "order_validation": ctx["order_validation"], "order_rule": ctx["order_rule"],
+                  "order_meaning": "GOBF basis poles per input channel", "relH2_vs_eq19": ctx["relH2_scaled"],
                   "relH2_vs_eq19_physical": ctx["relH2_physical"], "relH2_gobf_vs_eq19": ctx["relH2_gobf_scaled"],
                   "relH2_band_rad_s": [RELH2_BAND[0], RELH2_BAND[1]], "relH2_units": "scaled (eq. 18)",
                   "validation_fit_percent": ctx.get("val_fit"),
                   "eq19_within_l_delta_band_rad_s": band,
                   "eq19_within_l_delta_on_1e-4_1e-2": bool(np.all(within[(w >= 1e-4) & (w <= 1e-2)]))},
-        "uncertainty": {"gamma_min": ctx["gamma_min"], "weight_at": ctx["weight_at"],
-                        "delay_max_s": sysid.paper.DELAY_MAX, "rule": "sum"},
+        "uncertainty": {"gamma_min": ctx["gamma_min"], "gamma_lower": ctx["gamma_lower"],
+                        "weight_at": ctx["weight_at"], "delay_max_s": sysid.paper.DELAY_MAX, "rule": "sum",
+                        "invalidation": {"structure": "output-multiplicative", "weight_shape": "1",
+                                         "n_samples": ctx["inv_samples"], "dt": ctx["inv_dt"],
+                                         "noise_bound": ctx["inv_alpha"],
+                                         "noise_bound_estimated": ctx["inv_alpha_estimated"],
+                                         "residual_norm": ctx["inv_residual_norm"],
+                                         "failed_attempts": ctx["inv_failures"]},
+                        "l_m": "max(Smith-Doyle bound on the record, GOBF 95 % confidence bound, gamma_min for "
+                               f"w >= 3e-4 rad/s), upper envelope over +-0.15 decade, capped at {L_CEILING:g}",
+                        "weight_order": 4, "weight_overbound": ctx["weight_overbound"],
+                        "weight_fit_band_rad_s": [float(ctx["omega_w"][0]), W_FIT_MAX],
+                        "weight_zpk": {"zeros": np.roots(np.squeeze(ctx["weight"].num[0][0])).tolist(),
+                                       "poles": np.roots(np.squeeze(ctx["weight"].den[0][0])).tolist(),
+                                       "gain_at_0": float(_mag(ctx["weight"], np.array([1e-12]))[0])}},
         "k0": {"order": int(ctx["k0"].order), "ise": float(ck0.ise), "u_peak": float(ck0.u_peak),
                "rs_index": float(ck0.rs_index), "stable": bool(ck0.stable),
                "design_ise": float(ctx["k0"].ise)},
@@ -626,12 +643,17 @@ def _report_md(rep):
         "![identification](fig4_identification.png)",
         "",
         "| quantity | value |", "|---|---|",
-        f"| GOBF order (FOE) | {m['order']} |",
+        f"| GOBF order used (basis poles per input) | {m['order']} |",
+        f"| order picked by FOE / by the validation run | {m['order_foe']} / {m['order_validation']} |",
+        f"| validation fit (filtered, scaled data) | "
+        f"{', '.join('%.1f %%' % v for v in m['validation_fit_percent'])} |",
         f"| relH2 vs eq. (19), 1e-4..1e-2 rad/s, scaled | {m['relH2_vs_eq19']:.4f} |",
         f"| same, physical units | {m['relH2_vs_eq19_physical']:.4f} |",
         f"| relH2 of the GOBF model vs eq. (19) | {m['relH2_gobf_vs_eq19']:.4f} |",
         f"| eq. (19) inside the model's l_Delta | "
         f"{'%.2g..%.2g rad/s' % tuple(band) if band else 'nowhere'} |",
+        "",
+        f"Order choice: {m['order_rule']}.",
         "",
         "![order scan](order_scan.png)",
         "",
@@ -640,8 +662,16 @@ def _report_md(rep):
         "![uncertainty](fig5_uncertainty.png)",
         "",
         "| quantity | value |", "|---|---|",
-        f"| gamma_min (invalidation) | {u['gamma_min']:.4g} |",
+        f"| gamma_min (Poolla invalidation, certified bracket) | [{u['gamma_lower']:.4g}, {u['gamma_min']:.4g}] |",
+        f"| invalidation record | {u['invalidation']['n_samples']} samples at {u['invalidation']['dt']:g} s |",
+        f"| noise bound used / estimated (differences of the residual) | "
+        f"{u['invalidation']['noise_bound']:.3g} / {u['invalidation']['noise_bound_estimated']:.3g} |",
+        f"| fitted weight: order, over-bound | {u['weight_order']}, {u['weight_overbound']:.0%} |",
     ] + [f"| abs(l_Delta) at {k} rad/s | {v:.4g} |" for k, v in u["weight_at"].items()] + [
+        "",
+        f"l_m: {u['l_m']}; l_Delta = l_m + 2 sin(w 170 s / 2) (superposition, method.md sec. 6).",
+    ] + ([f"Invalidation attempts without certificate: {'; '.join(u['invalidation']['failed_attempts'])}."]
+         if u["invalidation"]["failed_attempts"] else []) + [
         "",
         "## Controllers (scaled loop on the identified model)",
         "",
@@ -655,6 +685,7 @@ def _report_md(rep):
         f"| peak abs(u_s) | {k0['u_peak']:.3g} | {pi['u_peak']:.3g} | {pp['u_peak']:.3g} |",
         f"| rs_index | {k0['rs_index']:.3g} | {pi['rs_index']:.3g} | {pp['rs_index']:.3g} |",
         f"| Enns index | | {pi['enns_index']:.3g} | |",
+        f"| ISE / ISE(K0) | 1 | {pi['ise_ratio_to_k0']:.3g} | {pp['ise'] / k0['ise']:.3g} |",
         f"| stable on the surrogate | | {pi['stable_on_surrogate']} | {pp['stable_on_surrogate']} |",
         f"| peak abs(u_s), surrogate setpoint phase | | {pi['surrogate']['u_s_peak_setpoint']:.3g} | "
         f"{pp['surrogate']['u_s_peak_setpoint']:.3g} |",
@@ -692,11 +723,15 @@ def stage_report(ctx):
         fn(ctx, tmp / fname)
     rep = _report_dict(ctx)
     ctx["report"] = rep
-    from sysid import jsonable
+    from sysid import jsonable, save_model, save_weight
 
+    save_model(tmp / "model_gobf.json", ctx["gobf_result"])
+    save_model(tmp / "model_reduced.json", ctx["G"], input_units=ctx["data"].input_units,
+               output_units=ctx["data"].output_units, name="reduced (eq. 19 form), physical units")
+    save_weight(tmp / "l_delta.json", ctx["weight"], omega=ctx["omega_w"])
     (tmp / "report.json").write_text(json.dumps(jsonable(rep), indent=1) + "\n", encoding="utf-8")
     (tmp / "report.md").write_text(_report_md(rep), encoding="utf-8")
-    return f"{len(FIGURES)} figures, report.md, report.json"
+    return f"{len(FIGURES)} figures, report.md, report.json, model_gobf.json, model_reduced.json, l_delta.json"
 
 
 STAGES = [("load", stage_load), ("preprocess", stage_preprocess), ("estimate", stage_estimate),

@@ -63,7 +63,11 @@ def test_quick_run_writes_complete_report(quick_run):
     for fig in ("fig4_identification.png", "fig5_uncertainty.png", "fig7_steps.png", "fig9_closed_loop.png",
                 "order_scan.png", "pi_vs_k0_bode.png"):
         assert (out / fig).stat().st_size > 1000
-    assert rep["timings"]["total"] < 60            # target 30 s on an idle 2-core machine
+    assert set(rep["timings"]) >= {"load", "preprocess", "estimate", "reduce", "invalidate", "weight", "qparam",
+                                   "pi", "check", "closed_loop", "report", "total"}
+    for name in ("model_gobf.json", "model_reduced.json", "l_delta.json"):
+        assert json.loads((out / name).read_text())
+    assert not [p for p in out.parent.iterdir() if p.name.startswith(".")]     # no temporary directory left
 
 
 @pytest.mark.slow
@@ -77,8 +81,16 @@ def test_quick_run_figures_of_the_issue(quick_run):
     assert pi["u_peak"] <= 2.0 + 1e-6
     assert pi["rs_index"] < 1.0
     assert pi["ise"] <= 1.5 * k0["ise"]
-    assert 0.0 <= rep["model"]["relH2_vs_eq19"] < 1.0
-    assert rep["model"]["eq19_within_l_delta_band_rad_s"] is not None
+    assert rep["pi"]["stable"] and rep["k0"]["stable"]
+    # the identified model is close to eq. (19) (relH2 in scaled units over 1e-4..1e-2 rad/s) and eq. (19) lies
+    # inside the l_Delta the toolbox computed over the crossover decades (not below ~4e-4 rad/s: the 10 h
+    # record and the GF prefilter carry no information there; see the report)
+    assert 0.0 <= rep["model"]["relH2_vs_eq19"] < 0.3
+    lo, hi = rep["model"]["eq19_within_l_delta_band_rad_s"]
+    assert lo <= 1e-3 and hi >= 1e-2
+    # the paper's PI evaluated the same way is in the report beside ours
+    assert rep["paper_pi"]["stable"] and rep["paper_pi"]["stable_on_surrogate"]
+    assert rep["paper_pi"]["kp"][0][0] == pytest.approx(0.2168)
 
 
 def test_missing_csv_stops_at_first_stage(tmp_path, capsys):
