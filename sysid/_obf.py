@@ -397,7 +397,7 @@ class _Fit:
         Pk = self.Phi[g][keep]
         R = self.R[g]
         z = scipy.linalg.solve_triangular(R, scipy.linalg.solve_triangular(R, Pk.T @ d, trans="T"))
-        step = max(1, (1 << 22) // max(1, Pk.shape[1]))      # rows per block: bounded temporary memory
+        step = 8192                                            # rows per block: bounded temporary memory
         for a in range(0, Pk.shape[0], step):
             d[a:a + step] -= Pk[a:a + step] @ z
         return d
@@ -504,7 +504,7 @@ def _vp_residual(prob: _Problem, layout, alpha, weights, *, jacobian: bool):
     bounds = list(zip(prob.bounds[:-1], prob.bounds[1:]))
     for g, (idx, row) in enumerate(prob.out_groups):
         Phi = fit.Phi[g]
-        D = np.zeros((len(prob.Y), n_par, len(idx)))
+        D = np.zeros((len(idx), len(prob.Y), n_par))     # per output: d yhat / d alpha, contiguous blocks
         pk = 0
         for j, kinds in enumerate(layout):
             cols = slice(col0[j], col0[j + 1])
@@ -518,17 +518,17 @@ def _vp_residual(prob: _Problem, layout, alpha, weights, *, jacobian: bool):
                     for m in range(1, kind + 1):
                         for q in range(kind):
                             if grad[m - 1, q] != 0.0:
-                                D[a + m:b, pk + q] -= grad[m - 1, q] * v[:b - a - m]
+                                for o in range(len(idx)):
+                                    D[o, a + m:b, pk + q] -= grad[m - 1, q] * v[:b - a - m, o]
                 pk += kind
             del yj
-        Dk = D[keep].reshape(nk, n_par * len(idx))
+        for o, i in enumerate(idx):
+            Jo = fit.project_out(g, keep, D[o][keep])
+            Jo *= -weights[i]
+            ro = fit.resid[keep, i] * weights[i]
+            H += Jo.T @ Jo
+            gvec += Jo.T @ ro
         del D
-        Dk = fit.project_out(g, keep, Dk).reshape(nk, n_par, len(idx))
-        Dk *= -weights[idx]
-        Rg = fit.resid[keep][:, idx] * weights[idx]
-        H += np.tensordot(Dk, Dk, axes=([0, 2], [0, 2]))
-        gvec += np.tensordot(Dk, Rg, axes=([0, 2], [0, 1]))
-        del Dk
     return r, (H, gvec), fit, secs
 
 
