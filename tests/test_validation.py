@@ -177,9 +177,11 @@ def test_property_fit_is_invariant_to_output_scale_and_offset_free_model(seed, g
     f2 = sysid.compare(Gk, d.replace(y=gain * d.y)).fit_percent[0]
     assert f1 == pytest.approx(f2, abs=1e-9)
     assert f1 <= 100
-    # a constant offset on the data lowers the zero-mean model's fit, never raises it above the offset-free one
+    # a constant offset c on the data: the denominator is unchanged, the error becomes e + c (dense reference)
     f3 = sysid.compare(G, d.replace(y=d.y + offset)).fit_percent[0]
-    assert f3 <= f1 + 1e-9
+    e = d.y[:, 0] - sysid.compare(G, d).simulated.y[:, 0]
+    ref = 100 * (1 - np.linalg.norm(e + offset) / np.linalg.norm(d.y[:, 0] - d.y[:, 0].mean()))
+    assert f3 == pytest.approx(ref, abs=1e-9)
 
 
 # ---------------------------------------------------------------------------------------------- residual tests
