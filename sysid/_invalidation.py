@@ -70,7 +70,7 @@ from ._errors import SolverError
 from ._lti import as_statespace, freqresp, is_discrete, simulate
 from ._util import check_choice, check_finite_array, check_int, check_nonnegative, check_positive
 
-__all__ = ["invalidate", "invalidation_curve", "frequency_bounds", "FrequencyBounds", "InvalidationResult", "InvalidationCurve",
+__all__ = ["invalidate", "invalidation_curve", "frequency_bounds", "InvalidationResult", "InvalidationCurve",
            "ConsistencyCertificate", "InvalidationWitness", "FrequencyBounds"]
 
 _RELAX = 1.6

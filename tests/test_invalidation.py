@@ -255,3 +255,23 @@ def test_weight_shape_scales_gamma():
     assert r2.gamma_min == pytest.approx(r1.gamma_min / 2, rel=2e-3)
     with pytest.raises(ValueError, match="SISO"):
         sysid.invalidate(G, data, weight=control.tf([[[1.0], [1.0]]], [[[1.0], [1.0]]], 1.0))
+
+
+def test_results_plot_and_pickle(tmp_path):
+    import pickle
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    G, data, alpha = siso_case(60, seed=8)
+    r = sysid.invalidate(G, data, noise_bound=alpha)
+    assert len(r.plot()) == 1
+    fb = sysid.frequency_bounds(G, data, noise_bound=alpha)
+    assert len(fb.plot()) == 1
+    curve = sysid.invalidation_curve(G, data, [alpha, 2 * alpha])
+    assert len(curve.plot()) == 2
+    plt.close("all")
+    back = pickle.loads(pickle.dumps(r))
+    assert back.gamma_min == r.gamma_min and back.consistent(r.gamma_min) is True
