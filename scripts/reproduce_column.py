@@ -36,6 +36,7 @@ import sys
 import tempfile
 import time
 import traceback
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -745,22 +746,29 @@ def run(args, *, out=print):
     dest = Path(args.out)
     dest.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.partial.", dir=dest.parent))
-    ctx = {"args": args, "quick": bool(args.quick), "tmp": tmp, "timings": {}}
+    ctx = {"args": args, "quick": bool(args.quick), "tmp": tmp, "timings": {}, "warnings": {}}
     t_all = time.perf_counter()
     try:
         for k, (name, fn) in enumerate(STAGES, 1):
             t0 = time.perf_counter()
             try:
-                msg = fn(ctx)
+                with warnings.catch_warnings(record=True) as caught:
+                    warnings.simplefilter("always")
+                    msg = fn(ctx)
             except Exception as exc:  # noqa: BLE001 - reported with the stage's name
                 raise StageError(name, exc) from exc
             ctx["timings"][name] = time.perf_counter() - t0
             out(f"[{k:2d}/{len(STAGES)}] {name:<11s} {ctx['timings'][name]:6.1f} s  {msg}")
+            if caught:   # one line per stage, the messages are kept in report.json
+                kinds = sorted({w.category.__name__ for w in caught})
+                ctx["warnings"][name] = sorted({f"{w.category.__name__}: {w.message}" for w in caught})
+                out(f"{'':22s}({len(caught)} warning(s): {', '.join(kinds)}; see report.json 'warnings')")
             sys.stdout.flush()
         ctx["timings"]["total"] = time.perf_counter() - t_all
         # the report carries the total: rewrite it now that it is known
         rep = ctx["report"]
         rep["timings"] = ctx["timings"]
+        rep["warnings"] = ctx["warnings"]
         from sysid import jsonable
 
         (tmp / "report.json").write_text(json.dumps(jsonable(rep), indent=1) + "\n", encoding="utf-8")
