@@ -36,8 +36,8 @@ CASES = [("siso1", 1), ("siso2", 1), ("siso3", 1), ("mimo2", 1), ("siso3", 2)]
 def test_criteria_pick_true_order_on_known_plants():
     """Several plants and seeds (fixed in advance, not tuned).  Measured on these five: FOE 4/5 (it over-fits
     siso3 seed 1 with order 5), BIC 5/5, MDL 5/5.  On a wider run (4 plants x 5 seeds, orders 1-6) FOE (and AIC)
-    picked the true order in 13/20 cases and BIC/MDL in 20/20, never under-fitting: with the poles refined at every order an extra pole fits
-    noise better than its one-parameter FPE penalty assumes."""
+    picked the true order in 13/20 cases and BIC/MDL in 20/20, never under-fitting: with the poles refined at
+    every order an extra pole fits noise better than its one-parameter FPE penalty assumes."""
     hits = {"foe": 0, "bic": 0, "mdl": 0}
     for kind, seed in CASES:
         data, order = _case(kind, seed)
