@@ -468,7 +468,7 @@ def _fig_uncertainty(ctx, path):
 
     w = ctx["omega_w"]
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    ax.loglog(w, ctx["l_m"], label="invalidation bound l_m")
+    ax.loglog(w, ctx["l_m"], label="data bound l_m (Smith-Doyle, confidence, Poolla)")
     ax.loglog(w, ctx["l_theta"], label="delay bound 2 sin(w 170/2)")
     ax.loglog(w, ctx["l_delta"], "k", lw=2, label="l_Delta = l_m + l_theta")
     ax.loglog(w, _mag(ctx["weight"], w), "r--", label="fitted weight")
@@ -626,14 +626,46 @@ def _report_dict(ctx):
         "quick": bool(ctx["quick"]),
         "timings": ctx["timings"],
     }
+    rep["targets"] = _targets(rep)
     return rep
+
+
+def _targets(rep):
+    """The figures issue 9 asks for, each with the measured value and whether it is met."""
+    pi, k0 = rep["pi"], rep["k0"]
+    band = rep["model"]["eq19_within_l_delta_band_rad_s"]
+    total = rep["timings"].get("total")
+    limit = 30.0 if rep["quick"] else 180.0
+    return {
+        "eq19_within_l_delta": {"value": band, "band_asked_rad_s": [1e-4, 1e-2],
+                                "met": bool(rep["model"]["eq19_within_l_delta_on_1e-4_1e-2"])},
+        "pi_stabilises_surrogate": {"value": pi["stable_on_surrogate"], "met": bool(pi["stable_on_surrogate"])},
+        "u_s_peak_setpoint_le_2": {"value": pi["surrogate"]["u_s_peak_setpoint"],
+                                   "met": bool(pi["surrogate"]["u_s_peak_setpoint"] <= 2.0)},
+        "rs_index_lt_1": {"value": pi["rs_index"], "met": bool(pi["rs_index"] < 1.0)},
+        "ise_within_1.5_k0": {"value": pi["ise_ratio_to_k0"], "met": bool(pi["ise_ratio_to_k0"] <= 1.5)},
+        "run_time_s": {"value": total, "limit": limit, "met": None if total is None else bool(total <= limit)},
+    }
 
 
 def _report_md(rep):
     m, u, k0, pi, pp = rep["model"], rep["uncertainty"], rep["k0"], rep["pi"], rep["paper_pi"]
     band = m["eq19_within_l_delta_band_rad_s"]
+    tg = rep["targets"]
+
+    def fmt(v):
+        if isinstance(v, float):
+            return f"{v:.3g}"
+        if isinstance(v, (list, tuple)) and len(v) == 2 and all(isinstance(x, float) for x in v):
+            return f"{v[0]:.2g}..{v[1]:.2g} rad/s"
+        return str(v)
+
     lines = [
         "# Column reproduction report",
+        "",
+        "| figure of issue 9 | measured | met |", "|---|---|---|",
+    ] + [f"| {k} | {fmt(v['value'])} | {'yes' if v['met'] else ('no' if v['met'] is False else '-')} |"
+         for k, v in tg.items()] + [
         "",
         f"Data: `{rep['data']['identification']}` ({rep['data']['n_samples']} samples, dt = {rep['data']['dt']:g} s); "
         f"validation `{rep['data']['validation']}`. Estimated delays {rep['data']['delays_estimated_samples']} "
@@ -769,6 +801,7 @@ def run(args, *, out=print):
         rep = ctx["report"]
         rep["timings"] = ctx["timings"]
         rep["warnings"] = ctx["warnings"]
+        rep["targets"] = _targets(rep)
         from sysid import jsonable
 
         (tmp / "report.json").write_text(json.dumps(jsonable(rep), indent=1) + "\n", encoding="utf-8")
