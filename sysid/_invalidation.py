@@ -74,7 +74,7 @@ __all__ = ["invalidate", "invalidation_curve", "frequency_bounds", "Invalidation
            "ConsistencyCertificate", "InvalidationWitness", "FrequencyBounds"]
 
 _RELAX = 1.6
-_BETA = 10.0
+_BETAS = (10.0, 100.0)
 _STRUCTURES = ("output-multiplicative", "additive", "input-multiplicative")
 
 
@@ -508,7 +508,7 @@ def _lower_bound(v, z, alpha, cG):
     return max(best, 0.0), InvalidationWitness(x=x_best, gamma_bound=max(best, 0.0), description=desc)
 
 
-def _admm(op: _Operator, v, alpha, K, max_iter, tol, state=None):
+def _admm(op: _Operator, v, alpha, K, max_iter, tol, state=None, beta_=1.0):
     """min_h max_k sigma_max(DFT_K h) s.t. ||v - Z h|| <= alpha (scaled units); returns (x, iters, state)."""
     N, p, q = op.N, op.p, op.q
     L = K - N + 1
@@ -548,7 +548,7 @@ def _admm(op: _Operator, v, alpha, K, max_iter, tol, state=None):
         if it % 10 == 0:
             pri = math.sqrt(np.sum(r1 ** 2) + np.sum(r2 ** 2))
             dua = rho * math.sqrt(np.sum((g - g_old) ** 2) + np.sum((d - d_old) ** 2))
-            scale = max(np.linalg.norm(Ex), np.linalg.norm(v) / _BETA, 1e-300)
+            scale = max(np.linalg.norm(Ex), np.linalg.norm(v) / beta_, 1e-300)
             gscale = max(last if np.isfinite(last) else 0.0, 1e-3 * g_triv)
             if pri > 10 * dua:
                 rho *= 2.0
@@ -573,35 +573,42 @@ def _admm(op: _Operator, v, alpha, K, max_iter, tol, state=None):
 
 
 def _solve(v, z, p, TG, cG, alpha, *, n_fft, tol, max_iter, state=None):
+    """ADMM with the data-fit block weighted by beta = 10, then (if that run ends without a certificate) 100.
+
+    ``||Z|| <= 1`` after dividing z by ``c``; multiplying z, v and alpha by beta leaves the problem and h
+    unchanged but weights the noise-ball constraint more: 10 gives the most accurate gamma at a noise bound near
+    the true noise level; 100 reaches a certificate far sooner when the bound is below it (harder problems).
+    Each attempt gets half of *max_iter*.
+    """
     N = v.shape[0]
     cz = float(np.sqrt(np.max(np.sum(np.abs(scipy.fft.fft(z, scipy.fft.next_fast_len(2 * N), axis=0)) ** 2,
                                       axis=1))))
     c = cz * cG
-    # ||Z|| <= 1 after dividing by c; the data-fit block is then weighted by _BETA (z, v, alpha all times
-    # _BETA: the same problem, the same h), which makes ADMM reach the noise ball far sooner
-    zs = z * (_BETA / cz)
-    TGs = None if TG is None else TG / cG
-    op = _Operator(zs, p, TGs)
-    v = v * _BETA
-    alpha = alpha * _BETA
     K = n_fft if n_fft is not None else scipy.fft.next_fast_len(4 * N)
     if K < 2 * N - 1:
         raise ValueError(f"n_fft must be >= 2 N - 1 = {2 * N - 1}, got {K}")
-    x, iters, state = _admm(op, v, alpha, K, max_iter, tol, state)
-    dres = (v - op.apply(x[:N])) / _BETA
-    v = v / _BETA
-    alpha = alpha / _BETA
-    dnorm = float(np.linalg.norm(dres))
-    ok = dnorm <= alpha * (1 + 1e-9) + 1e-12 * np.linalg.norm(v)
-    status = "converged" if iters < max_iter else "max_iter"
-    if not ok:
-        raise SolverError(f"ADMM did not reach a certificate within max_iter = {max_iter} iterations: noise needed "
-                          f"{dnorm:.6g} > noise bound {alpha:.6g} (status {status}); raise max_iter or tol")
-    gam = _circ_norm_bound(x, K) / c
-    markov = x / c
-    cert = ConsistencyCertificate(markov=markov, noise=dres, gamma=gam, noise_norm=dnorm, noise_bound=alpha,
-                                  residual=float(np.linalg.norm(v - op.apply(x[:N]) / _BETA - dres)))
-    return gam, cert, iters, status, K, state
+    TGs = None if TG is None else TG / cG
+    vnorm = float(np.linalg.norm(v))
+    total = 0
+    dnorm = np.inf
+    status = "max_iter"
+    for attempt, beta in enumerate(_BETAS):
+        budget = max(1, max_iter // len(_BETAS)) if attempt < len(_BETAS) - 1 else max(1, max_iter - total)
+        op = _Operator(z * (beta / cz), p, TGs)
+        st = state[1] if (state is not None and state[0] == beta) else None
+        x, iters, st = _admm(op, v * beta, alpha * beta, K, budget, tol, st, beta)
+        total += iters
+        dres = v - op.apply(x[:N]) / beta
+        dnorm = float(np.linalg.norm(dres))
+        status = "converged" if iters < budget else "max_iter"
+        if dnorm <= alpha * (1 + 1e-9) + 1e-12 * vnorm:
+            gam = _circ_norm_bound(x, K) / c
+            cert = ConsistencyCertificate(markov=x / c, noise=dres, gamma=gam, noise_norm=dnorm, noise_bound=alpha,
+                                          residual=float(np.linalg.norm(v - op.apply(x[:N]) / beta - dres)))
+            return gam, cert, total, f"{status} (beta {beta:g})", K, (beta, st)
+    raise SolverError(f"ADMM did not reach a certificate within max_iter = {max_iter} iterations: noise needed "
+                      f"{dnorm:.6g} > noise bound {alpha:.6g} (status {status}); raise max_iter, or the noise "
+                      f"bound (a bound far below the actual noise asks for deconvolution)")
 
 
 def invalidate(model, data, *, structure: str = "output-multiplicative", weight=None, noise_bound=0.0,
