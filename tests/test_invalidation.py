@@ -147,7 +147,7 @@ def test_mimo_full_block_and_structures():
 
 def test_curve_is_monotone():
     G, data, alpha = siso_case(100, seed=4)
-    curve = sysid.invalidation_curve(G, data, [alpha, 2 * alpha, 4 * alpha], tol=1e-3)
+    curve = sysid.invalidation_curve(G, data, [0.5 * alpha, alpha, 4 * alpha])
     g = curve.gamma_min
     assert g[0] >= g[1] - 1e-4 and g[1] >= g[2] - 1e-4
     assert len(curve.to_dataframe()) == 3
