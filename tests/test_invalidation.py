@@ -275,3 +275,23 @@ def test_results_plot_and_pickle(tmp_path):
     plt.close("all")
     back = pickle.loads(pickle.dumps(r))
     assert back.gamma_min == r.gamma_min and back.consistent(r.gamma_min) is True
+
+
+def test_real_data_dryer(shared_data):
+    """DaISy hair dryer (Ljung 1987), real data: with the model's own residual as noise bound Delta = 0 is
+    admissible, so gamma_min ~ 0; with half of it a certified, larger level is needed and the certificate
+    reproduces the record (T_z of real data is far too ill-conditioned to invert)."""
+    d = sysid.remove_means(sysid.read_csv(shared_data / "daisy/dryer.dat", inputs=["c1"], outputs=["c2"], dt=0.08,
+                                          header=None))[:400]
+    G = sysid.estimate_obf(d, n_poles=3).model
+    e = np.asarray(d.y) - sysid._lti.simulate(G, np.asarray(d.u))
+    r1 = sysid.invalidate(G, d, noise_bound=np.linalg.norm(e))
+    assert r1.gamma_min < 1e-3
+    r2 = sysid.invalidate(G, d, noise_bound=0.5 * np.linalg.norm(e))
+    assert r2.gamma_lower > 0.01 and r2.gamma_min > r1.gamma_min
+    c = r2.certificate()
+    z = sysid._lti.simulate(G, np.asarray(d.u))[:, 0]
+    v = np.asarray(d.y)[:, 0] - z
+    np.testing.assert_allclose(np.convolve(c.markov[:400, 0, 0], z)[:400] + c.noise[:, 0], v,
+                               atol=1e-8 * np.linalg.norm(v))
+    assert np.linalg.norm(c.noise) <= 0.5 * np.linalg.norm(e) * (1 + 1e-9)
