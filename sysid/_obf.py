@@ -712,6 +712,11 @@ def _grow_poles(prob: _Problem, weights, *, n_max, fixed_orders=None, min_rate, 
     while True:
         orders = [sum(k) for k in layout]
         if target is not None and orders == target:
+            # fixed orders: the greedy path may end in a local minimum; try swapping each input's weakest pole
+            layout, alpha, c2 = _swap_round(prob, layout, alpha, weights, rates, min_rate=min_rate,
+                                            max_iter=max(max_iter, 10), cost=stages[-1]["cost"])
+            if c2 < stages[-1]["cost"]:
+                stages.append(dict(layout=layout, alpha=alpha, cost=c2, n_iter=0))
             break
         cand = [j for j in range(n_u) if orders[j] < (n_max[j] if target is None else target[j])]
         if not cand:
@@ -883,6 +888,51 @@ def _add_all_and_refine(prob: _Problem, layout, alpha, weights, rates, *, min_ra
     alpha2, fit, secs, info = _refine_poles(prob, best[1], best[2], weights, max_iter=max_iter, tol=tol,
                                             min_rate=min_rate)
     return best[1], alpha2, fit, secs, dict(info, n_iter=info["n_iter"] + n_iter)
+
+
+def _drop_pole(prob: _Problem, layout, alpha, weights, j: int):
+    """Layout and parameters with the real pole or complex pair of input *j* removed whose absence raises the
+    projected cost least."""
+    pos = np.cumsum([0] + [sum(k) for k in layout])
+    p = _poles_from_groups(layout[j], alpha[pos[j]:pos[j + 1]])
+    cands, k = [], 0
+    while k < len(p):
+        if p[k].imag != 0.0:
+            cands.append([k, k + 1])
+            k += 2
+        else:
+            cands.append([k])
+            k += 1
+    best = None
+    for c in cands:
+        rest = np.delete(p, c)
+        if rest.size == 0:
+            continue
+        kinds, a_j = _groups_from_poles(rest)
+        lay = [list(x) for x in layout]
+        lay[j] = kinds
+        al = np.concatenate([alpha[:pos[j]], a_j, alpha[pos[j + 1]:]])
+        r, _, _, _ = _vp_residual(prob, lay, al, weights, jacobian=False)
+        if best is None or r @ r < best[0]:
+            best = (float(r @ r), lay, al)
+    return (layout, alpha) if best is None else (best[1], best[2])
+
+
+def _swap_round(prob: _Problem, layout, alpha, weights, rates, *, min_rate, max_iter, cost):
+    """One escape attempt from a local minimum per input: drop its least useful pole (or pair), add poles back
+    by the rank-one screening until the order is restored, refine; keep the result if the cost is lower."""
+    for j in range(len(layout)):
+        target = sum(layout[j])
+        if target < 2:
+            continue
+        lay, al = _drop_pole(prob, layout, alpha, weights, j)
+        while sum(lay[j]) < target:
+            jj, c = _best_new_pole(prob, lay, al, weights, [j], rates)
+            lay, al = _add_pole(lay, al, j, c)
+        al, _, _, info = _refine_poles(prob, lay, al, weights, max_iter=max_iter, tol=1e-7, min_rate=min_rate)
+        if info["cost"][-1] < cost:
+            layout, alpha, cost = lay, al, info["cost"][-1]
+    return layout, alpha, cost
 
 
 def _n_model_params(prob: _Problem, layout) -> int:
