@@ -165,8 +165,10 @@ class _Operator:
         return x.reshape(y.shape)
 
     def solve_normal(self, r):
-        """``(I + Z^T Z)^{-1} r`` by Woodbury: ``r - Z^T (I + Z Z^T)^{-1} Z r``."""
-        return r - self.adjoint(self._msolve(self.apply(r)))
+        """``x = (I + Z^T Z)^{-1} r`` by Woodbury, ``x = r - Z^T y`` with ``y = (I + Z Z^T)^{-1} Z r``; returns
+        ``(x, Z x)``, using ``Z x = Z r - (M - I) y = y`` (``M = I + Z Z^T``) to save a convolution."""
+        y = self._msolve(self.apply(r))
+        return r - self.adjoint(y), y
 
 
 def _gram2(F):
@@ -529,12 +531,11 @@ def _admm(op: _Operator, v, alpha, K, max_iter, tol, state=None, beta_=1.0):
     for it in range(1, max_iter + 1):
         w = g - u1
         x = w[:L].copy()
-        x[:N] = op.solve_normal(w[:N] + op.adjoint(v - d - u2))
+        x[:N], Zx = op.solve_normal(w[:N] + op.adjoint(v - d - u2))
         Ex = np.zeros((K, p, q))
         Ex[:L] = x
         g_old = g
         d_old = d
-        Zx = op.apply(x[:N])
         Exh = _RELAX * Ex + (1 - _RELAX) * g_old          # over-relaxation (Boyd et al. 2011, §3.4.3)
         Zxh = _RELAX * Zx + (1 - _RELAX) * (v - d_old)
         g, _ = _prox_max_sigma(Exh + u1, 1.0 / rho, K)

@@ -286,6 +286,14 @@ def fit_weight(omega, magnitude, order: int = 2, *, n_starts: int = 4, rng=None)
     logk = -r.min()
     z = np.exp(theta[:n])
     p = np.exp(theta[n:2 * n])
+    # drop zero/pole pairs that cancel (the fit did not need them); the weight's order is what remains
+    zs, ps = list(np.sort(z)), list(np.sort(p))
+    for zi in list(zs):
+        close = [pj for pj in ps if abs(np.log(zi / pj)) < 1e-6]
+        if close:
+            zs.remove(zi)
+            ps.remove(close[0])
+    z, p, n = np.array(zs), np.array(ps), len(zs)
     k = float(np.exp(logk))
     num, den = np.array([k]), np.array([1.0])
     for zi in z:
@@ -414,7 +422,7 @@ def load_weight(path) -> control.TransferFunction:
         kw["inputs"] = doc["inputs"]
     if doc.get("outputs"):
         kw["outputs"] = doc["outputs"]
-    tf = control.tf(num, den, name=str(doc.get("name", "weight")), **kw)
+    tf = control.tf(num, den, 0, name=str(doc.get("name", "weight")), **kw)
     return check_weight(tf, name=f"weight in {path.name}")
 
 

@@ -89,6 +89,11 @@ def run(args):
             raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {val}")
     if not (0 < args.omega_min < args.omega_max):
         raise ValueError(f"need 0 < --omega-min < --omega-max, got {args.omega_min} and {args.omega_max}")
+    from pathlib import Path
+
+    for out in (args.output, args.mat, args.csv, args.plot):   # refuse before the work, not after it
+        if out and Path(out).exists() and not args.force:
+            raise FileExistsError(f"output {out!r} exists; pass --force to overwrite it")
     model, info = sysid.load_model(args.model, scaled=True, info=True)
     if is_discrete(model) and np.any(np.asarray(info.get("io_delay") or 0) != 0):
         model, info = sysid.load_model(args.model, scaled=True, with_delay=True, info=True)
