@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 import control
 
-from ._lti import fresp as freqresp
+from sysid._lti import freqresp
 from sysid._util import check_nonnegative, check_positive
 from sysid._delay import delay_weight
 

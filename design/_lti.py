@@ -411,30 +411,3 @@ class PicklableLTIMixin:
                 state[k] = _state_to_ss(v)
         self.__dict__.update(state)
 
-
-def fresp(sys, omega, *, chunk: int = 256) -> np.ndarray:
-    """Frequency response ``(n_omega, n_outputs, n_inputs)`` of a continuous model at ``s = j omega``.
-
-    Same result as :func:`sysid._lti.freqresp` (complex Schur form ``A = Z T Z^H``), but the per-frequency solves
-    are batched (``numpy.linalg.solve`` on stacks of *chunk* frequencies): tiny LAPACK calls one frequency at a time
-    were the bottleneck of the closed-loop checks on a loaded machine.
-    """
-    omega = np.asarray(omega, dtype=float)
-    if not isinstance(sys, control.StateSpace) or is_discrete(sys):
-        return freqresp(sys, omega)
-    A, B, C, D = _mats(sys)
-    n = A.shape[0]
-    out = np.empty((omega.size, C.shape[0], B.shape[1]), dtype=complex)
-    if n == 0:
-        out[:] = D
-        return out
-    T, Z = scipy.linalg.schur(A, output="complex")
-    Bt = Z.conj().T @ B
-    Ct = C @ Z
-    eye = np.eye(n)
-    for a in range(0, omega.size, chunk):
-        w = omega[a:a + chunk]
-        M = (1j * w)[:, None, None] * eye[None] - T[None]
-        X = np.linalg.solve(M, np.broadcast_to(Bt, (w.size,) + Bt.shape))
-        out[a:a + chunk] = Ct[None] @ X + D[None]
-    return out

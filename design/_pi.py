@@ -31,7 +31,7 @@ import scipy.optimize
 import control
 
 from sysid._errors import SolverError
-from ._lti import fresp as freqresp
+from sysid._lti import freqresp
 from sysid._util import check_choice, check_nonnegative, check_positive, describe
 
 from ._check import CheckResult, evaluate_loop, plot_steps

@@ -36,7 +36,7 @@ import scipy.sparse as sp
 import control
 
 from sysid._errors import SolverError
-from ._lti import fresp as freqresp
+from sysid._lti import freqresp
 from sysid._util import check_choice, check_int, check_nonnegative, check_positive, describe
 
 from ._check import CheckResult, evaluate_loop, plot_steps

@@ -128,13 +128,18 @@ def freqresp(sys, omega) -> np.ndarray:
         if n == 0:
             out[:] = D
             return out
-        # Eigen-decomposition is fast but fragile for defective A; use a Schur form: A = Z T Z^H.
+        # complex Schur form A = Z T Z^H (robust for defective A, unlike an eigendecomposition); the solves are
+        # batched over chunks of frequencies: one tiny LAPACK call per frequency dominates on a loaded machine
         T, Z = scipy.linalg.schur(A, output="complex")
         Bt = Z.conj().T @ B
         Ct = C @ Z
         eye = np.eye(n)
-        for k, xk in enumerate(x):
-            out[k] = Ct @ scipy.linalg.solve_triangular(xk * eye - T, Bt) + D
+        chunk = max(1, min(256, 2_000_000 // (n * n + 1)))
+        for a in range(0, len(x), chunk):
+            xk = x[a:a + chunk]
+            M = xk[:, None, None] * eye[None] - T[None]
+            X = np.linalg.solve(M, np.broadcast_to(Bt, (xk.size,) + Bt.shape))
+            out[a:a + chunk] = Ct[None] @ X + D[None]
         return out
     if isinstance(sys, control.TransferFunction):
         ny, nu = sys.noutputs, sys.ninputs
