@@ -379,35 +379,3 @@ def check_omega(name: str, omega, default) -> np.ndarray:
 def spectral_abscissa(A) -> float:
     return float(np.max(np.linalg.eigvals(A).real)) if A.size else -np.inf
 
-
-def _ss_to_state(sys):
-    return ("__statespace__", np.asarray(sys.A, float), np.asarray(sys.B, float), np.asarray(sys.C, float),
-            np.asarray(sys.D, float), list(sys.input_labels), list(sys.output_labels), sys.name)
-
-
-def _state_to_ss(v):
-    _, A, B, C, D, inputs, outputs, name = v
-    return control.ss(A, B, C, D, inputs=inputs, outputs=outputs, name=name)
-
-
-class PicklableLTIMixin:
-    """Pickle support for results holding ``control.StateSpace`` objects.
-
-    python-control 0.10.2 stores lambdas in every ``StateSpace`` (its nonlinear-I/O update/output functions), so
-    ``pickle.dumps(control.ss(...))`` fails; results that must travel to Dask workers store the matrices instead and
-    rebuild the model on unpickling.
-    """
-
-    def __getstate__(self):
-        state = dict(self.__dict__)
-        for k, v in state.items():
-            if isinstance(v, control.StateSpace):
-                state[k] = _ss_to_state(v)
-        return state
-
-    def __setstate__(self, state):
-        for k, v in state.items():
-            if isinstance(v, tuple) and v and isinstance(v[0], str) and v[0] == "__statespace__":
-                state[k] = _state_to_ss(v)
-        self.__dict__.update(state)
-

@@ -42,7 +42,7 @@ from sysid._util import check_choice, check_int, check_nonnegative, check_positi
 from ._check import CheckResult, evaluate_loop, plot_steps
 from ._lti import (DENSE_OMEGA, as_weight, check_continuous_model, check_omega, check_scaling, check_time_grid,
                    coupling_matrix, entrywise_statespace, foh_matrix, scale_plant, sigma_max, step_states,
-                   unscale_controller, PicklableLTIMixin)
+                   unscale_controller)
 
 __all__ = ["qparam_design", "QParamResult", "QBasis"]
 
@@ -281,7 +281,7 @@ def _apply_F(fd, fu, V):
 
 
 @dataclass(eq=False)
-class QParamResult(PicklableLTIMixin):
+class QParamResult:
     """Result of :func:`qparam_design`.  Numbers refer to the scaled loop when a scaling was given (:attr:`units`).
 
     Attributes

@@ -503,22 +503,7 @@ class FrequencyFitResult:
     order_scan: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
 
-    # python-control 0.10 StateSpace objects hold a lambda and do not pickle; results must (Dask), so state-space
-    # attributes travel as their matrices and signal names.
-    def __getstate__(self):
-        state = dict(self.__dict__)
-        for k, v in state.items():
-            if isinstance(v, control.StateSpace):
-                state[k] = ("__statespace__", np.asarray(v.A), np.asarray(v.B), np.asarray(v.C), np.asarray(v.D),
-                            v.dt, list(v.input_labels), list(v.output_labels), v.name)
-        return state
-
-    def __setstate__(self, state):
-        for k, v in state.items():
-            if isinstance(v, tuple) and len(v) == 9 and isinstance(v[0], str) and v[0] == "__statespace__":
-                _, A, B, C, D, dt, ins, outs, name = v
-                state[k] = control.ss(A, B, C, D, dt, inputs=ins, outputs=outs, name=name)
-        self.__dict__.update(state)
+    # (StateSpace attributes pickle through the reducer registered in sysid._lti)
 
     @property
     def max_rel_error(self) -> float:
