@@ -278,32 +278,43 @@ def stage_invalidate(ctx):
 
     invalidate = _need(sysid, "invalidate", "sysid/_invalidation.py")
     frequency_bounds = _need(sysid, "frequency_bounds", "sysid/_invalidation.py")
+    fit_weight = _need(sysid, "fit_weight", "sysid/_weights.py")
     data = ctx["data_f"]
     Gs_ss = control.ss(ctx["Gs"])
     res = data.y - simulate(control.sample_system(Gs_ss, data.dt, method="zoh"), data.u)
     alpha, sig = _noise_estimate(res)
     ctx["noise_bound"], ctx["noise_sigma"] = alpha, sig.tolist()
-    # frequency-dependent bound from the data (Smith-Doyle form on the whole record) and from the GOBF
+    # (b) frequency-dependent bound from the data (Smith-Doyle form on the whole record) and from the GOBF
     # estimate's own confidence regions (which carry the low frequencies the data barely excite)
     w = np.logspace(-5, np.log10(0.8 * np.pi / data.dt), 60)
     sd = frequency_bounds(Gs_ss, data, omega=w, method="smith-doyle", noise_bound=alpha)
     cf = frequency_bounds(Gs_ss, omega=w, method="confidence", estimate=ctx["gobf_result"])
     ctx["fb_sd"], ctx["fb_conf"] = sd, cf
-    # time-domain invalidation (Poolla et al. 1994) of the reduced model on the record, weight shape = 1
+    l_sd, l_cf = _fill_low(w, sd.bound), _fill_low(w, cf.bound)
+    l_est = np.minimum(_envelope(w, np.maximum(l_sd, l_cf)), L_CEILING)
+    ctx["omega_w"], ctx["l_sd"], ctx["l_cf"], ctx["l_est"] = w, l_sd, l_cf, l_est
+    fit = w <= W_FIT_MAX
+    shape = fit_weight(w[fit], l_est[fit], order=3)
+    ctx["shape"] = shape.weight
+    ctx["shape_overbound"] = float(shape.overbound)
+    # (a) time-domain invalidation (Poolla et al. 1994) of the reduced model on the record with that shape:
+    # gamma_min <= 1 certifies that the data do not invalidate the model with uncertainty |W_m| (method.md sec. 5,
+    # default (a) with the shape from (b)); decimated to <= 400 samples for the solver
     dec = 1 if data.n_samples <= 400 else int(np.ceil(data.n_samples / 400))
     d_inv = sysid.decimate(data, dec) if dec > 1 else data
     r_inv = d_inv.y - simulate(control.sample_system(Gs_ss, d_inv.dt, method="zoh"), d_inv.u)
     r_norm = float(np.linalg.norm(r_inv))
     a_est, _ = _noise_estimate(r_inv)
-    # the ADMM needs the more iterations the smaller the noise bound; try the estimated sensor-noise level first
-    # and fall back to larger bounds (reported) when no certificate comes within the iteration budget
-    tries = [a_est, 0.8 * r_norm] if not ctx["quick"] else [0.8 * r_norm]
-    kw = dict(tol=1e-3, max_iter=2000) if ctx["quick"] else dict(tol=1e-3, max_iter=4000)
+    # the ADMM needs the more iterations the smaller the noise bound; the estimated sensor-noise level first,
+    # a larger bound (reported) only when no certificate comes within the iteration budget
+    tries = [a_est, 0.8 * r_norm]
+    kw = dict(tol=1e-3, max_iter=4000)
     failures = []
     inv = None
     for a_inv in tries:
         try:
-            inv = invalidate(Gs_ss, d_inv, structure="output-multiplicative", noise_bound=a_inv, **kw)
+            inv = invalidate(Gs_ss, d_inv, structure="output-multiplicative", weight=ctx["shape"],
+                             noise_bound=a_inv, **kw)
             break
         except sysid.SolverError as exc:
             failures.append(f"noise bound {a_inv:.3g}: {exc}")
@@ -316,9 +327,9 @@ def stage_invalidate(ctx):
     ctx["gamma_min"] = float(inv.gamma_min)
     ctx["gamma_lower"] = float(inv.gamma_lower)
     ctx["inv_samples"], ctx["inv_dt"], ctx["inv_alpha"] = d_inv.n_samples, d_inv.dt, a_inv
-    return (f"gamma_min = {ctx['gamma_min']:.3g} (certified bracket [{ctx['gamma_lower']:.3g}, "
-            f"{ctx['gamma_min']:.3g}], {d_inv.n_samples} samples at {d_inv.dt:g} s, noise bound {a_inv:.3g}); "
-            f"Smith-Doyle and confidence bounds on {w.size} frequencies")
+    return (f"gamma_min = {ctx['gamma_min']:.3g} for the data-bound shape W_m (certified bracket "
+            f"[{ctx['gamma_lower']:.3g}, {ctx['gamma_min']:.3g}], {d_inv.n_samples} samples at {d_inv.dt:g} s, "
+            f"noise bound {a_inv:.3g}); Smith-Doyle and confidence bounds on {w.size} frequencies")
 
 
 def _fill_low(w, b):
@@ -347,22 +358,15 @@ def stage_weight(ctx):
 
     combine = _need(sysid, "combine_uncertainty", "sysid/_weights.py")
     fit_weight = _need(sysid, "fit_weight", "sysid/_weights.py")
-    sd, cf = ctx["fb_sd"], ctx["fb_conf"]
-    w = np.asarray(sd.omega)
-    l_sd = _fill_low(w, sd.bound)
-    l_cf = _fill_low(w, cf.bound)
-    # the invalidation part: the data bound, not below the estimator's confidence radius, nor below the
-    # certified time-domain level gamma_min where the data excite the plant (the band of the GBN, >= 3e-4 rad/s)
-    l_m = np.maximum(l_sd, l_cf)
-    l_m = np.maximum(l_m, np.where(w >= 3e-4, ctx["gamma_min"], 0.0))
-    l_m = np.minimum(_envelope(w, l_m), L_CEILING)
+    w = ctx["omega_w"]
+    # the invalidation part: the data bound, and never below the level the time-domain invalidation certifies
+    l_m = np.maximum(ctx["l_est"], ctx["gamma_min"] * _mag(ctx["shape"], w))
     l_theta = sysid.delay_bound(w, sysid.paper.DELAY_MAX)
     l_delta = combine(l_m, l_theta, rule="sum")
     fit = w <= W_FIT_MAX
     wf = fit_weight(w[fit], l_delta[fit], order=4)
     W = wf.weight
-    ctx["omega_w"], ctx["l_m"], ctx["l_theta"], ctx["l_delta"] = w, l_m, l_theta, l_delta
-    ctx["l_sd"], ctx["l_cf"] = l_sd, l_cf
+    ctx["l_m"], ctx["l_theta"], ctx["l_delta"] = l_m, l_theta, l_delta
     ctx["weight"] = W
     ctx["weight_fit"] = wf
     at = {f"{x:g}": float(_mag(W, np.array([x]))[0]) for x in WEIGHT_AT}
@@ -596,14 +600,17 @@ def _report_dict(ctx):
                   "eq19_within_l_delta_on_1e-4_1e-2": bool(np.all(within[(w >= 1e-4) & (w <= 1e-2)]))},
         "uncertainty": {"gamma_min": ctx["gamma_min"], "gamma_lower": ctx["gamma_lower"],
                         "weight_at": ctx["weight_at"], "delay_max_s": sysid.paper.DELAY_MAX, "rule": "sum",
-                        "invalidation": {"structure": "output-multiplicative", "weight_shape": "1",
+                        "invalidation": {"structure": "output-multiplicative",
+                                         "weight_shape": "W_m: 3rd-order fit of the data bound",
+                                         "shape_overbound": ctx["shape_overbound"],
                                          "n_samples": ctx["inv_samples"], "dt": ctx["inv_dt"],
                                          "noise_bound": ctx["inv_alpha"],
                                          "noise_bound_estimated": ctx["inv_alpha_estimated"],
                                          "residual_norm": ctx["inv_residual_norm"],
                                          "failed_attempts": ctx["inv_failures"]},
-                        "l_m": "max(Smith-Doyle bound on the record, GOBF 95 % confidence bound, gamma_min for "
-                               f"w >= 3e-4 rad/s), upper envelope over +-0.15 decade, capped at {L_CEILING:g}",
+                        "l_m": "max(data bound, gamma_min |W_m|); data bound = upper envelope (+-0.15 decade) of "
+                               "max(Smith-Doyle bound on the record, GOBF 95 % confidence bound), capped at "
+                               f"{L_CEILING:g}",
                         "weight_order": 4, "weight_overbound": ctx["weight_overbound"],
                         "weight_fit_band_rad_s": [float(ctx["omega_w"][0]), W_FIT_MAX],
                         "weight_zpk": {"zeros": np.roots(np.squeeze(ctx["weight"].num[0][0])).tolist(),
@@ -695,7 +702,8 @@ def _report_md(rep):
         "![uncertainty](fig5_uncertainty.png)",
         "",
         "| quantity | value |", "|---|---|",
-        f"| gamma_min (Poolla invalidation, certified bracket) | [{u['gamma_lower']:.4g}, {u['gamma_min']:.4g}] |",
+        f"| gamma_min for the shape W_m (Poolla invalidation, certified bracket) | "
+        f"[{u['gamma_lower']:.4g}, {u['gamma_min']:.4g}] |",
         f"| invalidation record | {u['invalidation']['n_samples']} samples at {u['invalidation']['dt']:g} s |",
         f"| noise bound used / estimated (differences of the residual) | "
         f"{u['invalidation']['noise_bound']:.3g} / {u['invalidation']['noise_bound_estimated']:.3g} |",
