@@ -28,7 +28,8 @@ zeros in the last ``N-1`` slots make the wrap-around part vanish), and that circ
 DFT.  Hence ``||T_h||_2 <= max_k sigma_max(H_k)``, ``H = DFT_K(h)``, exactly, and the problem
 ``min_h max_k sigma_max(H_k)  s.t.  ||v - Z h|| <= alpha`` has every iterate-turned-certificate as an honest
 upper bound; as ``K`` grows it converges to ``gamma_min`` (the optimal CF extension is approximated by the tail).
-It is solved by ADMM with exact, cheap steps: the prox of ``max_k sigma_max`` clips all singular values of all
+It is solved by ADMM (over-relaxed, residual-balanced penalty; the noise-ball block weighted by 10, and by
+100 in a second attempt if the first ends without a certificate) with exact, cheap steps: the prox of ``max_k sigma_max`` clips all singular values of all
 DFT blocks at one common level (FFT, ``p x q`` SVDs); the noise step is a projection on a ball; the linear step
 solves ``(I + Z^T Z) x = r`` by the Woodbury identity with one Cholesky factor of ``I + Z Z^T`` (``N x N`` for
 ``v = Delta z``: the rows of ``Delta`` decouple), which is well conditioned because of the identity.  Convolutions
@@ -44,7 +45,9 @@ is the Markov sequence ``h`` (and its tail) with the noise ``d = v - Z h``, ``||
 for any ``x`` (``||T_x||_2`` is bounded by the circulant argument above; for the input-multiplicative form the
 bound is divided by a certified bound of ``||T_G||``).  Shifted unit vectors (the time-varying bound of
 method.md §5 (iv)) and a Rayleigh-Ritz search over a small subspace supply ``x``; the best one is kept as the
-witness of invalidation for every ``gamma`` below ``gamma_lower``.
+witness of invalidation for every ``gamma`` below ``gamma_lower``.  This bound is tight when the noise bound is
+near the actual noise (synthetic all-pass case: relative gap 2e-3) but can be loose when the bound is well below
+it (DaISy dryer at half the residual norm: [0.064, 0.436]); ``gamma_min`` is always the certified value.
 
 References
 ----------
@@ -65,7 +68,7 @@ import scipy.linalg
 import scipy.linalg.lapack
 import control
 
-from ._data import IOData, as_experiments
+from ._data import as_experiments
 from ._errors import SolverError
 from ._lti import as_statespace, freqresp, is_discrete, simulate
 from ._util import check_choice, check_finite_array, check_int, check_nonnegative, check_positive
