@@ -53,3 +53,25 @@ def test_bad_input():
             sysid.delay_bound([1e-3], bad)
     with pytest.raises(ValueError, match="order"):
         sysid.delay_weight(170, 2)
+
+
+def test_paper_reference_rs_index_with_third_order_weight(shared_data):
+    """column_paper_numbers.json reference check: the printed PI on eq. (19), both unscaled, loop scaled:
+    max_w sigma_max(T(jw)) |w_delay(jw)| = 0.6802 (2000 log-spaced w in [1e-6, 10], theta_max = 170 s)."""
+    import json
+
+    ref = shared_data / "paper" / "column_paper_numbers.json"
+    expected = json.loads(ref.read_text())["reference_checks"]["paper_pi_on_eq19"]["rs_index_delay_only_3rd_order_weight"]
+    from sysid import paper
+
+    w = np.logspace(-6, 1, 2000)
+    L, R = paper.scaling()
+    G = freqresp(paper.plant(), w)
+    K = freqresp(paper.pi_controller(), w)
+    Gs = L @ G @ R
+    Ks = np.linalg.solve(R, K) @ np.linalg.inv(L)
+    GK = Gs @ Ks
+    T = GK @ np.linalg.inv(np.eye(2) + GK)
+    wd = np.abs(freqresp(sysid.delay_weight(170, 3), w)[:, 0, 0])
+    rs = np.max(np.linalg.norm(T, ord=2, axis=(1, 2)) * wd)
+    assert rs == pytest.approx(expected, abs=5e-4)
