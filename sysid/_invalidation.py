@@ -95,6 +95,19 @@ def _discretise(model, dt: float, name: str = "model"):
     return as_statespace(control.sample_system(model, dt, method="zoh"))
 
 
+def _check_names(model, data) -> None:
+    """Named model signals (not python-control's defaults ``u[0]``, ``y[0]``) must be the data's channels."""
+    import re
+
+    for kind, mine, theirs in (("inputs", list(model.input_labels), data.inputs),
+                               ("outputs", list(model.output_labels), data.outputs)):
+        if all(re.fullmatch(r"[uy]\[\d+\]", m) for m in mine):
+            continue
+        if list(mine) != list(theirs):
+            raise ValueError(f"model {kind} {mine} do not match the data's {kind} {list(theirs)}; select or "
+                             f"rename the channels (IOData.select) so that they correspond")
+
+
 def _markov(ss, n: int) -> np.ndarray:
     """First *n* Markov parameters of a discrete state-space model, shape (n, n_out, n_in)."""
     A, B, C, D = (np.asarray(m, float) for m in (ss.A, ss.B, ss.C, ss.D))
@@ -435,6 +448,7 @@ def _problem(model, data, structure, weight):
     if G.ninputs != d.n_inputs or G.noutputs != d.n_outputs:
         raise ValueError(f"model has {G.ninputs} inputs and {G.noutputs} outputs, but the data have "
                          f"{d.n_inputs} inputs {d.inputs} and {d.n_outputs} outputs {d.outputs}")
+    _check_names(model, d)
     u = np.asarray(d.u, float)
     y = np.asarray(d.y, float)
     N = d.n_samples

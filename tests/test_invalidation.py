@@ -160,6 +160,9 @@ def test_bad_input():
         sysid.invalidate(G, data, noise_bound=-1.0)
     with pytest.raises(ValueError, match="inputs"):
         sysid.invalidate(control.tf([[[1.0], [1.0]]], [[[1.0, -0.5], [1.0, -0.5]]], 1.0), data, noise_bound=alpha)
+    named = control.tf(B_G, A_G, 1.0, inputs=["reflux"], outputs=["x_MeAc"])
+    with pytest.raises(ValueError, match="do not match"):
+        sysid.invalidate(named, data, noise_bound=alpha)
     with pytest.raises(ValueError, match="structure"):
         sysid.invalidate(G, data, structure="multiplicative")
     with pytest.raises(ValueError, match="dt"):
