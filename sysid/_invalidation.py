@@ -96,16 +96,18 @@ def _discretise(model, dt: float, name: str = "model"):
 
 
 def _check_names(model, data) -> None:
-    """Named model signals (not python-control's defaults ``u[0]``, ``y[0]``) must be the data's channels."""
+    """Named model signals (not python-control's defaults ``u[0]``, ``y[0]``) should be the data's channels."""
     import re
+    import warnings
 
     for kind, mine, theirs in (("inputs", list(model.input_labels), data.inputs),
                                ("outputs", list(model.output_labels), data.outputs)):
         if all(re.fullmatch(r"[uy]\[\d+\]", m) for m in mine):
             continue
         if list(mine) != list(theirs):
-            raise ValueError(f"model {kind} {mine} do not match the data's {kind} {list(theirs)}; select or "
-                             f"rename the channels (IOData.select) so that they correspond")
+            # a warning, not an error: preprocessing may rename channels; the counts are checked strictly
+            warnings.warn(f"model {kind} {mine} do not match the data's {kind} {list(theirs)}; channels are paired "
+                          f"by position", UserWarning, stacklevel=4)
 
 
 def _markov(ss, n: int) -> np.ndarray:

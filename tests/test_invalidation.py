@@ -161,8 +161,8 @@ def test_bad_input():
     with pytest.raises(ValueError, match="inputs"):
         sysid.invalidate(control.tf([[[1.0], [1.0]]], [[[1.0, -0.5], [1.0, -0.5]]], 1.0), data, noise_bound=alpha)
     named = control.tf(B_G, A_G, 1.0, inputs=["reflux"], outputs=["x_MeAc"])
-    with pytest.raises(ValueError, match="do not match"):
-        sysid.invalidate(named, data, noise_bound=alpha)
+    with pytest.warns(UserWarning, match="do not match"):   # paired by position, with a warning
+        sysid._invalidation._problem(named, data, "output-multiplicative", None)
     with pytest.raises(ValueError, match="structure"):
         sysid.invalidate(G, data, structure="multiplicative")
     with pytest.raises(ValueError, match="dt"):
