@@ -69,7 +69,8 @@ def delay_weight(theta_max, order: int = 3, *, gain_uncertainty: float = 0.0) ->
         a = th / 2.363
         num = np.polymul(num, [a * a, 2 * 0.838 * a, 1.0])
         den = np.polymul(den, [a * a, 2 * 0.685 * a, 1.0])
-    return control.tf(num, den, name=f"delay_weight_{th:g}s_order{order}")
+    # python-control forbids '.' in system names: 12.5 s -> "12p5"
+    return control.tf(num, den, name=f"delay_weight_{th:g}s_order{order}".replace(".", "p"))
 
 
 @dataclass(frozen=True)

@@ -75,3 +75,14 @@ def test_paper_reference_rs_index_with_third_order_weight(shared_data):
     wd = np.abs(freqresp(sysid.delay_weight(170, 3), w)[:, 0, 0])
     rs = np.max(np.linalg.norm(T, ord=2, axis=(1, 2)) * wd)
     assert rs == pytest.approx(expected, abs=5e-4)
+
+
+def test_delay_weight_accepts_fractional_theta():
+    import numpy as np
+    import sysid
+
+    for th in (12.5, 0.001, 170.0):
+        w = sysid.delay_weight(th, order=3)
+        omega = np.logspace(-3, 3, 400) / th
+        mag = np.abs(sysid._lti.freqresp(w, omega)[:, 0, 0])
+        assert np.all(mag >= sysid.delay_bound(omega, th) * (1 - 1e-9))
