@@ -4,25 +4,43 @@
 same number for every input; the basis is repeated ``n_repeat`` times on top).  The scan is nested: the poles of
 order ``n + 1`` start from those of order ``n`` plus one new real pole per input (the one whose basis function,
 appended to that input's Takenaka-Malmquist cascade, lowers the output error most: a rank-one update), refined by
-variable projection.  Regressors and the previous order's poles are reused, so a scan over ten orders costs about
-as much as one automatic fit (``scripts/bench/order.py`` measures it).
+variable projection.  Regressors and the previous order's poles are reused (``scripts/bench/order.py`` measures
+the cost).
 
-Criteria (per output ``i``, ``N`` samples in the cost, ``V_i`` the mean squared output error on the estimation
-data, ``var_i`` the variance of output ``i``):
+Criteria (per output ``i``, ``N`` samples in the cost, ``V_i`` the mean squared output error of the refined model
+of that order on the estimation data, ``var_i`` the variance of output ``i``):
 
-* ``d_i``, the parameter count of output ``i``: its ``n_inputs * order * n_repeat`` coefficients, plus the
-  nuisance coefficients of a recorded prefilter transient, plus its share ``n_inputs * order / n_outputs`` of the
-  pole parameters (the poles are shared by all outputs).  The ``n_params`` column is ``sum_i d_i``.
+* ``n_params``: the real parameters of the model, ``sum_i p_i`` with ``p_i = n_inputs * order * n_repeat +
+  n_nuis + n_inputs * order / n_outputs`` (output ``i``'s coefficients, the nuisance coefficients of a recorded
+  prefilter transient, and its share of the pole parameters, which all outputs share).
+* ``dof``: the effective degrees of freedom ``sum_i d_i`` that FOE counts.  A pole is not an ordinary
+  parameter: it is *searched* over the time scales the record resolves so as to fit the data, and a searched pole
+  with its coefficients removes more noise than its parameter count says (Davies 1987; Ye 1998, generalised
+  degrees of freedom).  Each pole added to input ``j`` at order ``k`` is therefore counted by the fit it can
+  extract from pure noise: ``s_kj = E[max_xi sum_i Z_i(xi)^2]``, where ``Z_i(xi)`` is the normalised correlation of
+  white noise on output ``i`` with the candidate basis function of pole ``xi`` (appended to the order ``k - 1``
+  cascade and projected off the order ``k - 1`` regressors), the maximum taken over 40 real poles spread
+  log-uniformly over the rates the scan searches.  ``Z`` is Gaussian with the correlation matrix of the projected
+  candidates, so ``s_kj`` is a Monte Carlo mean over ``n_draws`` draws of a 40-vector per output (``rng``; no
+  N-sample noise is generated).  For a pole fixed in advance ``s_kj = n_outputs`` (its coefficients); the pole
+  search adds ``s_kj - n_outputs``.  Then
+  ``d_i = n_inputs * order * n_repeat + n_nuis + sum_{k <= order} sum_j (s_kj - n_outputs) / n_outputs``:
+  the coefficients, the nuisance coefficients and output ``i``'s share of the search.  Measured: ``s_kj`` about
+  2.5 for SISO models (a pole worth 1.5 parameters beside its coefficient) and 4.2 for 2x2 models.
 * ``foe`` (Zhu 2001; method note section 4): ``sum_i (1 + d_i/N)/(1 - d_i/N) V_i / var_i``, the FPE penalty on
-  the output (simulation) error.  For the GOBF model, an output-error structure, the prediction error equals the
-  simulation error, so ``fpe`` (Akaike 1970; Ljung 1999, eq. 16.33) has the same value; both columns are given.
-* ``aic = sum_i N log V_i + 2 d_i``; ``aicc = aic + sum_i 2 d_i (d_i + 1) / (N - d_i - 1)``;
-  ``bic = sum_i N log V_i + d_i log N``; ``mdl = sum_i V_i / var_i (1 + d_i log N / N)`` (Rissanen).
+  the output (simulation) error with ``d_i`` above.
+* ``fpe`` (Akaike 1970; Ljung 1999, eq. 16.33): the same penalty with the plain count ``p_i`` (for the GOBF model,
+  an output-error structure, prediction error and simulation error coincide, so FPE and FOE differ only in d).
+* ``aic = sum_i N log V_i + 2 p_i``; ``aicc = aic + sum_i 2 p_i (p_i + 1) / (N - p_i - 1)``;
+  ``bic = sum_i N log V_i + p_i log N``; ``mdl = sum_i V_i / var_i (1 + p_i log N / N)`` (Rissanen).
 * ``loss = sum_i V_i / var_i``; ``validation_loss`` the same with the simulation error on validation data (zero
   initial state) when given.
 
 Outputs are normalised by their variances so that outputs in different units weigh alike (the method note takes
 FOE "on scaled data").
+
+Measured with ``scripts/bench/foe_study.py`` (8 plants, SISO and 2x2, first to third order per channel, 5 seeds
+each, N = 3000 GBN samples, 5 % output noise, orders 1-6): see the figures in ``tests/test_order.py``.
 """
 from __future__ import annotations
 
@@ -34,8 +52,9 @@ import pandas as pd
 from ._data import IOData, as_experiments
 from ._errors import DataError
 from ._lti import simulate
-from ._obf import (OBFResult, _add_all_and_refine, _add_pole, _final_fit, _initial_weights, _poles_from_groups,
-                   _prepare, _refine_poles, _vp_residual)
+from ._obf import (OBFResult, _add_all_and_refine, _add_pole, _channel_regressors, _final_fit, _initial_weights,
+                   _layout_sections, _ls, _poles_from_groups, _prepare, _refine_poles, _section_real, _shift,
+                   _sqrt_psd, _vp_residual)
 from ._util import check_choice, check_int, check_positive, describe
 
 __all__ = ["select_order", "OrderSelection"]
@@ -50,8 +69,9 @@ class OrderSelection:
     Attributes
     ----------
     table : pandas.DataFrame
-        One row per order: ``order, n_params, loss, foe, fpe, aic, aicc, bic, mdl`` (and ``validation_loss``),
-        plus per-output ``foe[<output>]`` and ``loss[<output>]`` columns.
+        One row per order: ``order, n_params, dof, loss, foe, fpe, aic, aicc, bic, mdl`` (and
+        ``validation_loss``), plus per-output ``foe[<output>]`` and ``loss[<output>]`` columns; ``n_params`` is the
+        real parameter count, ``dof`` the effective degrees of freedom FOE counts (module documentation).
     criterion : str
         The criterion that picked :attr:`best_order`.
     best_order : int
@@ -84,7 +104,7 @@ class OrderSelection:
         return self.table.copy()
 
     def summary(self) -> str:
-        cols = [c for c in ("order", "n_params", "loss", "foe", "aic", "bic", "mdl", "validation_loss")
+        cols = [c for c in ("order", "n_params", "dof", "loss", "foe", "aic", "bic", "mdl", "validation_loss")
                 if c in self.table.columns]
         lines = [f"GOBF order selection ({self.criterion}); order = basis poles per input channel",
                  self.table[cols].to_string(index=False, float_format=lambda v: f"{v:.5g}"),
@@ -112,6 +132,39 @@ class OrderSelection:
         return ax
 
 
+def _search_dof(prob, layout, alpha, weights, rates, rng, n_draws: int) -> np.ndarray:
+    """Per input ``j``: ``E[max_xi sum_i Z_i(xi)^2]``, the noise fit of the best new real pole ``xi`` (over *rates*)
+    appended to input ``j``'s cascade, with its coefficients (module documentation).
+
+    ``Z_i(xi) = e_i^T phi(xi) / |phi(xi)|`` for white unit noise ``e_i`` on output ``i`` and ``phi(xi)`` the candidate
+    regressor projected off the current model's regressors; ``Z_i`` over the grid is Gaussian with the correlation
+    matrix ``C`` of the projected candidates, drawn as ``F g`` with ``F F^T = C`` (independent per output)."""
+    secs = _layout_sections(layout, alpha) if len(alpha) else [[] for _ in layout]
+    n_cols = sum(s_.order for ss in secs for s_ in ss) + prob.nuisance.shape[1]
+    fit = _ls(prob, secs, method="gram") if n_cols else None
+    keep = prob.sel
+    out = np.zeros(len(layout))
+    bounds = list(zip(prob.bounds[:-1], prob.bounds[1:]))
+    for j in range(len(layout)):
+        ends = [(_channel_regressors(u[:, j], secs[j], allpass_out=True)[1] if secs[j] else u[:, j])
+                for u in prob.us]
+        X = np.column_stack([np.concatenate([_channel_regressors(w, [_section_real(float(np.exp(-c)))])[:, 0]
+                                             for w in ends]) for c in rates])
+        acc = np.zeros((len(rates), n_draws))
+        for g, (idx, row) in enumerate(prob.out_groups):
+            Xd = np.vstack([_shift(X[a:b], int(row[j])) for a, b in bounds])[keep]
+            Xp = fit.project_out(g, keep, Xd) if fit is not None else Xd
+            nrm = np.sqrt(np.sum(Xp * Xp, axis=0))
+            ok = nrm > 1e-12 * max(float(nrm.max()), 1e-300)
+            Xn = Xp[:, ok] / nrm[ok]
+            F = _sqrt_psd(Xn.T @ Xn)
+            for _ in idx:
+                z = F @ rng.standard_normal((F.shape[1], n_draws))
+                acc[ok] += z * z
+        out[j] = float(np.mean(np.max(acc, axis=0)))
+    return out
+
+
 def _validation_loss(result: OBFResult, val: list[IOData]) -> np.ndarray:
     """Per output: mean squared simulation error on the validation experiments divided by the output variance."""
     err = np.zeros(len(result.outputs))
@@ -127,7 +180,7 @@ def _validation_loss(result: OBFResult, val: list[IOData]) -> np.ndarray:
 
 def select_order(data, orders=range(1, 11), *, criterion: str = "foe", validation=None, delays=None,
                  n_repeat: int = 1, transient="auto", max_iter: int = 5,
-                 max_time_constant: float | None = None) -> OrderSelection:
+                 max_time_constant: float | None = None, rng=0, n_draws: int = 500) -> OrderSelection:
     """Scan GOBF model orders and pick one by FOE (Zhu 2001) or a classical criterion.
 
     Parameters
@@ -144,6 +197,11 @@ def select_order(data, orders=range(1, 11), *, criterion: str = "foe", validatio
         As in :func:`sysid.estimate_obf`.
     max_iter : int
         Levenberg-Marquardt iterations of the pole refinement at each order.
+    rng : None, int or numpy.random.Generator
+        Randomness of the Monte Carlo estimate of the pole-search degrees of freedom that FOE counts (module
+        documentation); default 0, so that the table is reproducible.
+    n_draws : int
+        Monte Carlo draws of that estimate (its standard error is about 0.1 degree of freedom per pole at 500).
 
     Returns
     -------
@@ -164,6 +222,8 @@ def select_order(data, orders=range(1, 11), *, criterion: str = "foe", validatio
     check_choice("criterion", criterion, set(_CRITERIA))
     n_repeat = check_int("n_repeat", n_repeat, minimum=1)
     max_iter = check_int("max_iter", max_iter, minimum=0)
+    n_draws = check_int("n_draws", n_draws, minimum=10)
+    rng = np.random.default_rng(rng)
     try:
         order_list = sorted({check_int("orders", o, minimum=1) for o in orders})
     except TypeError:
@@ -197,12 +257,16 @@ def select_order(data, orders=range(1, 11), *, criterion: str = "foe", validatio
         min_rate = ref.dt / check_positive("max_time_constant", max_time_constant)
     weights = _initial_weights(prob)
     rates = np.geomspace(max(min_rate * 1.5, 1e-6), 2.0, 9)
+    dof_rates = np.geomspace(max(min_rate * 1.5, 1e-6), 2.0, 40)
 
     layout = [[] for _ in range(n_u)]
     alpha = np.zeros(0)
     poles_at = {}
     iters_at = {}
+    search_dof = {}
     for n in range(1, top + 1):
+        # noise fit of the pole search of this step (from the order n - 1 model), before the poles are added
+        search_dof[n] = _search_dof(prob, layout, alpha, weights, dof_rates, rng, n_draws)
         if n == 1:
             for j in range(n_u):
                 # the first pole of input j, with provisional poles on the inputs that have none yet
@@ -237,8 +301,10 @@ def select_order(data, orders=range(1, 11), *, criterion: str = "foe", validatio
         V = np.mean(res.residuals[prob.sel] ** 2, axis=0)
         d = n_u * n * n_repeat + n_nuis + n_u * n / n_y
         pen = (1 + d / N) / (1 - d / N)
-        row = {"order": n, "n_params": float(n_y * d), "loss": float(np.sum(V / var)),
-               "foe": float(np.sum(pen * V / var)), "fpe": float(np.sum(pen * V / var)),
+        d_eff = n_u * n * n_repeat + n_nuis + sum(float(np.sum(search_dof[k] - n_y)) for k in range(1, n + 1)) / n_y
+        pen_eff = (1 + d_eff / N) / (1 - d_eff / N) if d_eff < N else np.inf
+        row = {"order": n, "n_params": float(n_y * d), "dof": float(n_y * d_eff), "loss": float(np.sum(V / var)),
+               "foe": float(np.sum(pen_eff * V / var)), "fpe": float(np.sum(pen * V / var)),
                "aic": float(np.sum(N * np.log(V) + 2 * d)),
                "aicc": float(np.sum(N * np.log(V) + 2 * d + (2 * d * (d + 1) / (N - d - 1) if N - d - 1 > 0
                                                              else np.inf))),
@@ -246,7 +312,7 @@ def select_order(data, orders=range(1, 11), *, criterion: str = "foe", validatio
                "mdl": float(np.sum(V / var * (1 + d * np.log(N) / N)))}
         for i, name in enumerate(ref.outputs):
             row[f"loss[{name}]"] = float(V[i] / var[i])
-            row[f"foe[{name}]"] = float(pen * V[i] / var[i])
+            row[f"foe[{name}]"] = float(pen_eff * V[i] / var[i])
         if val is not None:
             vl = _validation_loss(res, val)
             row["validation_loss"] = float(np.sum(vl))
@@ -260,13 +326,13 @@ def select_order(data, orders=range(1, 11), *, criterion: str = "foe", validatio
     for i, name in enumerate(ref.outputs):
         if criterion == "validation":
             c = table[f"validation_loss[{name}]"]
-        elif criterion in ("foe", "fpe"):
+        elif criterion == "foe":
             c = table[f"foe[{name}]"]
         else:
             # the per-output share of the summed criterion
             d = n_u * table["order"] * n_repeat + n_nuis + n_u * table["order"] / n_y
             L = np.log(table[f"loss[{name}]"] * var[i])
-            c = {"aic": N * L + 2 * d, "aicc": N * L + 2 * d + 2 * d * (d + 1) / (N - d - 1),
+            c = {"fpe": (1 + d / N) / (1 - d / N) * table[f"loss[{name}]"], "aic": N * L + 2 * d, "aicc": N * L + 2 * d + 2 * d * (d + 1) / (N - d - 1),
                  "bic": N * L + d * np.log(N), "mdl": table[f"loss[{name}]"] * (1 + d * np.log(N) / N)}[criterion]
         per_out[name] = int(table["order"][int(np.argmin(np.asarray(c)))])
     return OrderSelection(table=table, criterion=criterion, best_order=best, best_order_per_output=per_out,

@@ -32,25 +32,93 @@ def _case(kind, seed, n=3000, noise=0.05):
 CASES = [("siso1", 1), ("siso2", 1), ("siso3", 1), ("mimo2", 1), ("siso3", 2)]
 
 
+def _tf(num, den):
+    return control.tf(num, den, 1.0)
+
+
+# the plants of scripts/bench/foe_study.py: (model with dt = 1 s, true order = poles per input)
+PLANTS = {
+    "siso1_fast": (control.ss(_tf([0.3], [1, -0.7])), 1),
+    "siso1_slow": (control.ss(_tf([0.05], [1, -0.97])), 1),
+    "siso2_complex": (control.ss(_tf([0.1, 0.05], [1, -1.5, 0.7])), 2),
+    "siso2_real": (control.ss(_tf([0.05], [1, -0.95]) * _tf([1.0, -0.3], [1, -0.6])), 2),
+    "siso3": (control.ss(_tf([0.2], [1, -0.8]) * _tf([0.3, 0.1], [1, -1.2, 0.5])), 3),
+    "mimo_o1": (control.ss(np.diag([0.9, 0.75]), np.eye(2), [[0.1, 0.25], [-0.15, 0.2]], 0, 1.0), 1),
+    "mimo_o2_real": (control.ss(np.diag([0.9, 0.6, 0.8, 0.5]), [[1, 0], [1, 0], [0, 1], [0, 1.0]],
+                                [[0.1, 0.3, 0.2, -0.4], [-0.2, 0.5, 0.1, 0.3]], 0, 1.0), 2),
+}
+
+
+def _study_case(name, seed, n=3000, noise=0.05):
+    """As in the study: GBN with Zhu's rule E[T_sw] = T_98 / 3, 5 % white output noise."""
+    G, order = PLANTS[name]
+    rng = np.random.default_rng([seed, 77])
+    ts = 4.0 / np.min(-np.log(np.abs(np.linalg.eigvals(np.asarray(G.A)))))
+    u = sysid.gbn(n, G.ninputs, settling_time=ts, rule="zhu", rng=rng)
+    y0 = sysid._lti.simulate(G, u)
+    y = y0 + noise * y0.std(axis=0) * rng.standard_normal(y0.shape)
+    return sysid.IOData(y=y, u=u, dt=1.0), order
+
+
 @pytest.mark.slow
-def test_criteria_pick_true_order_on_known_plants():
-    """Several plants and seeds (fixed in advance, not tuned).  Measured on these five: FOE 4/5 (it over-fits
-    siso3 seed 1 with order 5), BIC 5/5, MDL 5/5.  On a wider run (4 plants x 5 seeds, orders 1-6) FOE (and AIC)
-    picked the true order in 13/20 cases and BIC/MDL in 20/20, never under-fitting: with the poles refined at
-    every order an extra pole fits noise better than its one-parameter FPE penalty assumes."""
-    hits = {"foe": 0, "bic": 0, "mdl": 0}
-    for kind, seed in CASES:
-        data, order = _case(kind, seed)
-        sel = sysid.select_order(data, orders=range(1, 6))
-        t = sel.table
-        picks = {"foe": sel.best_order, "bic": int(t["order"][t["bic"].argmin()]),
-                 "mdl": int(t["order"][t["mdl"].argmin()])}
-        for k, v in picks.items():
-            hits[k] += int(v == order)
-        # never under-fits: the loss drops to the noise floor at the true order
-        assert sel.best_order >= order
-    assert hits["bic"] >= 4 and hits["mdl"] >= 4, hits
-    assert hits["foe"] >= 4, hits
+def test_foe_picks_true_order_on_known_plants():
+    """Issue 5: FOE picks the true order in at least 4 of 5 cases (SISO and 2x2 plants of order 1-3, real and
+    complex poles, N = 3000 GBN samples, 5 % output noise, orders 1-5).  Seeds fixed in advance and distinct from
+    those of the study script.  Measured here: FOE 19/21; with the plain parameter count (the fpe column) 16/21
+    and BIC 21/21.  The study (``scripts/bench/foe_study.py --seeds 10``, 80 cases): FOE 72/80, FPE/AIC 63/80,
+    BIC 76/80, validation loss 53/80; FOE never under-fits."""
+    hits = {"foe": 0, "fpe": 0, "bic": 0}
+    n_cases = 0
+    for name in PLANTS:
+        for seed in (11, 12, 13):
+            data, order = _study_case(name, seed)
+            sel = sysid.select_order(data, orders=range(1, 6))
+            t = sel.table
+            for k in hits:
+                hits[k] += int(int(t["order"][t[k].argmin()]) == order)
+            n_cases += 1
+            assert sel.best_order >= order, (name, seed, sel.best_order)     # never under-fits
+    assert hits["foe"] >= 0.8 * n_cases, (hits, n_cases)
+    assert hits["foe"] >= hits["fpe"], hits
+
+
+def test_search_dof_matches_dense_noise_computation():
+    """The Gaussian shortcut of the pole-search degrees of freedom against an independent dense computation: white
+    noise records of N samples, the candidate regressors projected off the current model by least squares, the
+    maximum over the grid of the summed squared normalised correlations, averaged."""
+    from sysid._order import _search_dof
+    from sysid._obf import _groups_from_poles, _prepare, _sections, _channel_regressors, _initial_weights
+
+    data, _ = _case("mimo2", 2, n=800)
+    prob, _, _ = _prepare([data], None, "none")
+    w = _initial_weights(prob)
+    kinds, al = _groups_from_poles(np.array([0.9, 0.6]))
+    layout = [kinds, kinds]
+    alpha = np.concatenate([al, al])
+    rates = np.geomspace(0.01, 2.0, 12)
+    s = _search_dof(prob, layout, alpha, w, rates, np.random.default_rng(0), 4000)
+    # dense: regressors of the current model and the candidates of input 0
+    secs = _sections(np.array([0.9, 0.6], complex))
+    Phi = np.hstack([_channel_regressors(data.u[:, j], secs) for j in range(2)])
+    _, end = _channel_regressors(data.u[:, 0], secs, allpass_out=True)
+    X = np.column_stack([_channel_regressors(end, _sections(np.array([np.exp(-c)], complex)))[:, 0]
+                         for c in rates])
+    Q, _ = np.linalg.qr(Phi)
+    Xp = X - Q @ (Q.T @ X)
+    Xn = Xp / np.linalg.norm(Xp, axis=0)
+    rng = np.random.default_rng(5)
+    stats = []
+    for _ in range(1500):
+        E = rng.standard_normal((data.n_samples, 2))
+        Z = Xn.T @ E
+        stats.append(np.max(np.sum(Z ** 2, axis=1)))
+    dense = np.mean(stats)
+    assert abs(s[0] - dense) < 0.15 + 4 * np.std(stats) / np.sqrt(len(stats)), (s, dense)
+    # a single candidate (a pole fixed in advance) is worth its coefficients: E[chi2 with n_outputs dof] = 2
+    s1 = _search_dof(prob, layout, alpha, w, rates[:1], np.random.default_rng(1), 20000)
+    assert np.allclose(s1, 2.0, atol=0.06)
+    # the search is worth more than a fixed pole, and less than all candidates independently
+    assert np.all(s > 2.3) and np.all(s < 2 * 12)
 
 
 def test_table_columns_and_parameter_count():
@@ -59,16 +127,24 @@ def test_table_columns_and_parameter_count():
     t = sel.table
     for col in ("order", "n_params", "loss", "foe", "fpe", "aic", "aicc", "bic", "mdl", "foe[y1]", "loss[y2]"):
         assert col in t.columns
-    # d per output = n_u * n (coefficients) + n_u * n / n_y (share of the poles); n_params = n_y * d
+    # p per output = n_u * n (coefficients) + n_u * n / n_y (share of the poles); n_params = n_y * p
     assert list(t["n_params"]) == [2 * (2 * n + 2 * n / 2) for n in (1, 2, 3)]
-    # FOE by hand from the residuals of the order-2 result
+    # FOE and FPE by hand from the residuals of the order-2 result
     res = sel.results[2]
     N = data.n_samples
     V = np.mean(res.residuals ** 2, axis=0)
-    d = 2 * 2 + 2 * 2 / 2
+    p = 2 * 2 + 2 * 2 / 2
+    fpe = np.sum((1 + p / N) / (1 - p / N) * V / data.y.var(axis=0))
+    assert np.isclose(t["fpe"][1], fpe, rtol=1e-10)
+    d = t["dof"][1] / 2
     foe = np.sum((1 + d / N) / (1 - d / N) * V / data.y.var(axis=0))
     assert np.isclose(t["foe"][1], foe, rtol=1e-10)
-    assert np.isclose(t["fpe"][1], foe, rtol=1e-10)          # output-error model: FPE = FOE
+    # a searched pole is worth more than one parameter; per order and input between 1 and 5 per output
+    inc = np.diff(np.r_[0.0, t["dof"]]) - np.diff(np.r_[0.0, t["n_params"]])
+    assert np.all(inc > 0) and np.all(inc < 2 * 2 * 5), inc
+    # reproducible (rng default 0)
+    again = sysid.select_order(data, orders=[1, 2, 3])
+    assert np.array_equal(again.table["foe"], t["foe"])
     # nested scan: the loss does not increase with the order
     assert np.all(np.diff(t["loss"]) <= 1e-9)
     assert sel.best_order == order and sel.model is res.model
