@@ -2,44 +2,80 @@
 
 The data flow, and where each step lives:
 
-* plant log (CSV) -> :func:`read_csv` -> :class:`IOData` (names, units, ``dt``, preprocessing history)
-* test signals for the plant test: :func:`gbn`, :func:`gbn_spectrum`, :func:`prbs`, :func:`multisine`
-* preprocessing, each returning a new :class:`IOData`: :func:`shift`, :func:`estimate_delays`,
-  :func:`remove_means`, :func:`detrend`, :func:`scale`, :func:`highpass`, :func:`decimate`, :func:`resample`
-* estimation: :func:`obf_basis`, :func:`estimate_obf` (GOBF output-error models), :func:`select_order` (FOE and
-  classical criteria); models are python-control objects, saved with :func:`save_model` / :func:`load_model`
-* validation: :func:`compare`, :func:`residual_tests`
-* reduction: :func:`fit_frequency_response`, :func:`reduce_model`
-* uncertainty: :func:`invalidate` (Poolla et al. 1994), :func:`frequency_bounds`, :func:`delay_bound`,
-  :func:`delay_weight`, :func:`combine_uncertainty`, :func:`fit_weight`, :func:`save_weight`
-* the paper's own numbers: :mod:`sysid.paper`
+* **data** -- plant log (CSV) -> :func:`read_csv` -> :class:`IOData` (names, units, ``dt``, preprocessing
+  history); :func:`inspect_csv` describes a log, :func:`write_csv` writes one back; experiments are lists
+  (:func:`as_experiments`); :func:`history_scaling` recovers the eq. (18) scaling from a history.
+* **test signals** for the plant test -- :func:`gbn` (Tulleken's generalised binary noise with Zhu's and
+  Tulleken's design rules, :func:`gbn_design`, :data:`GBN_RULES`), :func:`gbn_spectrum`, :func:`prbs`,
+  :func:`rbs`, :func:`multisine` (:class:`Multisine`).
+* **preprocessing**, each step returning a new :class:`IOData` -- :func:`shift`, :func:`estimate_delays`
+  (:class:`DelayEstimate`), :func:`remove_means`, :func:`detrend`, :func:`scale`, :func:`highpass`
+  (:func:`highpass_filter`), :func:`decimate`, :func:`resample`.
+* **estimation** -- :func:`obf_basis`, :func:`estimate_obf` (GOBF output-error models, :class:`OBFResult`,
+  :class:`OBFFrequencyResponse`); :func:`select_order` (FOE and the classical criteria, :class:`OrderSelection`).
+  Models are python-control objects, stored with :func:`save_model` / :func:`load_model` (:func:`add_io_delay`).
+* **validation** -- :func:`compare` (:class:`CompareResult`), :func:`residual_tests` (:class:`ResidualTestResult`).
+* **reduction** -- :func:`fit_frequency_response` (:class:`FrequencyFitResult`), :func:`reduce_model`
+  (:class:`ReductionResult`).
+* **uncertainty** -- :func:`invalidate` and :func:`invalidation_curve` (Poolla et al. 1994;
+  :class:`InvalidationResult`, :class:`InvalidationCurve`, :class:`ConsistencyCertificate`,
+  :class:`InvalidationWitness`), :func:`frequency_bounds` (:class:`FrequencyBounds`), :func:`delay_bound`,
+  :func:`delay_weight`, :func:`delay_cover` (:class:`DelayCover`), :func:`combine_uncertainty`, :func:`fit_weight`
+  (:class:`WeightFit`), :func:`weight_response`, :func:`check_weight`, :func:`plot_weight`, :func:`save_weight` /
+  :func:`load_weight` (:data:`WEIGHT_FORMAT`).
+* **the paper's own numbers** -- :mod:`sysid.paper`; errors -- :class:`SysidError`, :class:`DataError`,
+  :class:`SolverError`, :class:`IllConditionedWarning`.
 
-The design of robust low-order controllers from model and weight is the separate package :mod:`design`.
+The design of robust low-order controllers from model and weight is the separate package :mod:`design`.  The
+``sysid`` console script (:mod:`sysid.cli`) offers the same steps from the shell.
+
+Importing :mod:`sysid` registers a pickle reducer for ``control.StateSpace`` (python-control 0.10 models hold a
+lambda and do not pickle otherwise), so models and results can be sent to worker processes.
 """
 from __future__ import annotations
 
-import importlib
-import importlib.util
+from ._errors import DataError, IllConditionedWarning, SolverError, SysidError
+from ._data import IOData, as_experiments, history_scaling, jsonable
+from ._io import LogInfo, inspect_csv, read_csv, write_csv
+from ._signals import GBN_RULES, GBNDesign, Multisine, gbn, gbn_design, gbn_spectrum, multisine, prbs, rbs
+from ._preprocess import (DelayEstimate, decimate, detrend, estimate_delays, highpass, highpass_filter,
+                          remove_means, resample, scale, shift)
+from ._obf import OBFFrequencyResponse, OBFResult, estimate_obf, obf_basis
+from ._modelio import add_io_delay, load_model, save_model
+from ._order import OrderSelection, select_order
+from ._validation import CompareResult, ResidualTestResult, compare, residual_tests
+from ._freqfit import FrequencyFitResult, ReductionResult, fit_frequency_response, reduce_model
+from ._delay import DelayCover, delay_bound, delay_cover, delay_weight
+from ._invalidation import (ConsistencyCertificate, FrequencyBounds, InvalidationCurve, InvalidationResult,
+                            InvalidationWitness, frequency_bounds, invalidate, invalidation_curve)
+from ._weights import (WEIGHT_FORMAT, WeightFit, check_weight, combine_uncertainty, fit_weight, load_weight,
+                       plot_weight, save_weight, weight_response)
+from . import paper
 
 __version__ = "0.1.0"
 
-# Modules whose ``__all__`` make up the public API, in data-flow order.
-_MODULES = ["_errors", "_data", "_io", "_signals", "_preprocess", "_obf", "_modelio", "_order", "_validation",
-            "_freqfit", "_delay", "_invalidation", "_weights"]
-
-__all__: list[str] = ["paper"]
-for _m in _MODULES:
-    if importlib.util.find_spec(f"{__name__}.{_m}") is None:  # transitional: module not written yet
-        continue
-    try:  # transitional while modules are being written in parallel; becomes strict imports
-        _mod = importlib.import_module(f"{__name__}.{_m}")
-        _names = [n for n in _mod.__all__ if hasattr(_mod, n)]
-    except Exception as _exc:  # noqa: BLE001
-        import warnings
-        warnings.warn(f"sysid.{_m} failed to import: {_exc!r}", ImportWarning, stacklevel=1)
-        continue
-    for _name in _names:
-        globals()[_name] = getattr(_mod, _name)
-        __all__.append(_name)
-
-from . import paper  # noqa: E402
+__all__ = [
+    # errors
+    "SysidError", "DataError", "SolverError", "IllConditionedWarning",
+    # data
+    "IOData", "as_experiments", "history_scaling", "jsonable", "read_csv", "write_csv", "inspect_csv", "LogInfo",
+    # test signals
+    "gbn", "gbn_spectrum", "gbn_design", "GBNDesign", "GBN_RULES", "prbs", "rbs", "multisine", "Multisine",
+    # preprocessing
+    "shift", "estimate_delays", "DelayEstimate", "remove_means", "detrend", "scale", "highpass", "highpass_filter",
+    "decimate", "resample",
+    # estimation, order, model files
+    "obf_basis", "estimate_obf", "OBFResult", "OBFFrequencyResponse", "select_order", "OrderSelection",
+    "save_model", "load_model", "add_io_delay",
+    # validation
+    "compare", "residual_tests", "CompareResult", "ResidualTestResult",
+    # reduction
+    "fit_frequency_response", "reduce_model", "FrequencyFitResult", "ReductionResult",
+    # uncertainty
+    "invalidate", "invalidation_curve", "frequency_bounds", "InvalidationResult", "InvalidationCurve",
+    "ConsistencyCertificate", "InvalidationWitness", "FrequencyBounds", "delay_bound", "delay_weight",
+    "delay_cover", "DelayCover", "combine_uncertainty", "fit_weight", "WeightFit", "save_weight", "load_weight",
+    "weight_response", "plot_weight", "check_weight", "WEIGHT_FORMAT",
+    # the paper
+    "paper",
+]
