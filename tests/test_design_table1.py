@@ -7,17 +7,17 @@ The expensive design runs once per module.
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 import sysid
 import design
+from conftest import SHARED
 
 pytestmark = pytest.mark.slow
 
-PAPER_NUMBERS = Path("/work/shared/data/paper/column_paper_numbers.json")
+PAPER_NUMBERS = SHARED / "data" / "paper" / "column_paper_numbers.json"
 
 
 @pytest.fixture(scope="module")

@@ -16,11 +16,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import sysid
+from conftest import SHARED
 from sysid._errors import DataError, IllConditionedWarning
 
 matplotlib.use("Agg")
 
-DATA = "/work/shared/data/daisy"
+DATA = str(SHARED / "data" / "daisy")
 
 
 def _rng(seed):
