@@ -39,8 +39,12 @@ of that order on the estimation data, ``var_i`` the variance of output ``i``):
 Outputs are normalised by their variances so that outputs in different units weigh alike (the method note takes
 FOE "on scaled data").
 
-Measured with ``scripts/bench/foe_study.py`` (8 plants, SISO and 2x2, first to third order per channel, 5 seeds
-each, N = 3000 GBN samples, 5 % output noise, orders 1-6): see the figures in ``tests/test_order.py``.
+Measured with ``scripts/bench/foe_study.py --seeds 10`` (8 plants, SISO and 2x2, first to third order per
+channel, real and complex poles, 10 seeds each, N = 3000 GBN samples, 5 % output noise, orders 1-6): FOE picks
+the true order in 72/80 cases (at least 8/10 on every plant; it never under-fits), FPE and AIC with the plain
+count in 64/80, AICc 66/80, BIC and MDL 80/80, the validation loss on an independent record of the same length
+57/80.  FOE keeps the non-zero over-fitting rate of every FPE-type criterion (about 10 % here); BIC/MDL are
+consistent and pick the true order more often on simulated data of exactly finite order.
 """
 from __future__ import annotations
 
@@ -283,8 +287,10 @@ def select_order(data, orders=range(1, 11), *, criterion: str = "foe", validatio
             alpha, _, _, info = _refine_poles(prob, layout, alpha, weights, max_iter=max_iter, tol=1e-7,
                                               min_rate=min_rate)
         else:
+            # every start refined to convergence before the best is kept (a start cut short after two iterations can
+            # lose to one in a local minimum: measured on a real pole + complex pair plant, 4 of 10 seeds)
             layout, alpha, _, _, info = _add_all_and_refine(prob, layout, alpha, weights, rates, min_rate=min_rate,
-                                                            max_iter=max_iter)
+                                                            max_iter=max_iter, start_iter=max(6 * max_iter, 30))
         if n in order_list:
             starts = np.cumsum([0] + [sum(k) for k in layout])
             poles_at[n] = [_poles_from_groups(k, alpha[a:b]) for k, a, b in zip(layout, starts[:-1], starts[1:])]
