@@ -845,7 +845,8 @@ def _add_and_refine(prob: _Problem, layout, alpha, weights, cand, rates, *, min_
 
 
 def _add_all_and_refine(prob: _Problem, layout, alpha, weights, rates, *, min_rate, max_iter, tol=1e-7,
-                        truncation_start: bool = True, start_iter: int = 2):
+                        truncation_start: bool = True, start_iter: int = 2,
+                        start_tol: float | None = None):
     """One more pole for *every* input, then refinement of all poles; two starts: the best new pole per input from
     the rank-one screening, and the balanced truncation (to one more pole per input) of a fit whose bases are the
     current poles followed by dense real poles.  Used by the nested order scan of :func:`sysid.select_order`."""
@@ -881,7 +882,8 @@ def _add_all_and_refine(prob: _Problem, layout, alpha, weights, rates, *, min_ra
             pass
     best, n_iter = None, 0
     for lay, al in starts:
-        a2, _, _, info = _refine_poles(prob, lay, al, weights, max_iter=start_iter, tol=tol, min_rate=min_rate)
+        a2, _, _, info = _refine_poles(prob, lay, al, weights, max_iter=start_iter,
+                                       tol=tol if start_tol is None else start_tol, min_rate=min_rate)
         n_iter += info["n_iter"]
         if best is None or info["cost"][-1] < best[0]:
             best = (info["cost"][-1], lay, a2)

@@ -41,9 +41,9 @@ FOE "on scaled data").
 
 Measured with ``scripts/bench/foe_study.py --seeds 10`` (8 plants, SISO and 2x2, first to third order per
 channel, real and complex poles, 10 seeds each, N = 3000 GBN samples, 5 % output noise, orders 1-6): FOE picks
-the true order in 72/80 cases (at least 8/10 on every plant; it never under-fits), FPE and AIC with the plain
-count in 64/80, AICc 66/80, BIC and MDL 80/80, the validation loss on an independent record of the same length
-57/80.  FOE keeps the non-zero over-fitting rate of every FPE-type criterion (about 10 % here); BIC/MDL are
+the true order in 75/80 cases (at least 8/10 on every plant; it never under-fits), FPE and AIC with the plain
+count in 67/80, AICc 68/80, BIC and MDL 80/80, the validation loss on an independent record of the same length
+58/80.  FOE keeps the non-zero over-fitting rate of every FPE-type criterion (about 6 % here); BIC/MDL are
 consistent and pick the true order more often on simulated data of exactly finite order.
 """
 from __future__ import annotations
@@ -287,10 +287,12 @@ def select_order(data, orders=range(1, 11), *, criterion: str = "foe", validatio
             alpha, _, _, info = _refine_poles(prob, layout, alpha, weights, max_iter=max_iter, tol=1e-7,
                                               min_rate=min_rate)
         else:
-            # every start refined to convergence before the best is kept (a start cut short after two iterations can
-            # lose to one in a local minimum: measured on a real pole + complex pair plant, 4 of 10 seeds)
+            # every start refined to (loose) convergence before the best is kept: a start cut short after two
+            # iterations can lose to one in a local minimum (measured on a real pole + complex pair plant, 4 of 10
+            # seeds stuck with three real poles)
             layout, alpha, _, _, info = _add_all_and_refine(prob, layout, alpha, weights, rates, min_rate=min_rate,
-                                                            max_iter=max_iter, start_iter=max(6 * max_iter, 30))
+                                                            max_iter=max_iter, start_iter=max(6 * max_iter, 30),
+                                                            start_tol=1e-3)
         if n in order_list:
             starts = np.cumsum([0] + [sum(k) for k in layout])
             poles_at[n] = [_poles_from_groups(k, alpha[a:b]) for k, a, b in zip(layout, starts[:-1], starts[1:])]
@@ -338,7 +340,8 @@ def select_order(data, orders=range(1, 11), *, criterion: str = "foe", validatio
             # the per-output share of the summed criterion
             d = n_u * table["order"] * n_repeat + n_nuis + n_u * table["order"] / n_y
             L = np.log(table[f"loss[{name}]"] * var[i])
-            c = {"fpe": (1 + d / N) / (1 - d / N) * table[f"loss[{name}]"], "aic": N * L + 2 * d, "aicc": N * L + 2 * d + 2 * d * (d + 1) / (N - d - 1),
+            c = {"fpe": (1 + d / N) / (1 - d / N) * table[f"loss[{name}]"], "aic": N * L + 2 * d,
+                 "aicc": N * L + 2 * d + 2 * d * (d + 1) / (N - d - 1),
                  "bic": N * L + d * np.log(N), "mdl": table[f"loss[{name}]"] * (1 + d * np.log(N) / N)}[criterion]
         per_out[name] = int(table["order"][int(np.argmin(np.asarray(c)))])
     return OrderSelection(table=table, criterion=criterion, best_order=best, best_order_per_output=per_out,

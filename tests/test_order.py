@@ -64,9 +64,9 @@ def _study_case(name, seed, n=3000, noise=0.05):
 def test_foe_picks_true_order_on_known_plants():
     """Issue 5: FOE picks the true order in at least 4 of 5 cases (SISO and 2x2 plants of order 1-3, real and
     complex poles, N = 3000 GBN samples, 5 % output noise, orders 1-5).  Seeds fixed in advance and distinct from
-    those of the study script.  Measured here: FOE 18/21; with the plain parameter count (the fpe column) 15/21
-    and BIC 21/21.  The study (``scripts/bench/foe_study.py --seeds 10``, 80 cases): FOE 72/80, FPE/AIC 64/80,
-    AICc 66/80, BIC/MDL 80/80, validation loss 57/80; FOE never under-fits."""
+    those of the study script.  Measured here: FOE 19/21; with the plain parameter count (the fpe column) 15/21
+    and BIC 21/21.  The study (``scripts/bench/foe_study.py --seeds 10``, 80 cases): FOE 75/80, FPE/AIC 67/80,
+    AICc 68/80, BIC/MDL 80/80, validation loss 58/80; FOE never under-fits."""
     hits = {"foe": 0, "fpe": 0, "bic": 0}
     n_cases = 0
     for name in PLANTS:
