@@ -9,9 +9,11 @@ sum ||G||_F^2) over 50 log-spaced omega in [1e-4, 0.05] rad/s against the true d
 Printed and written to JSON (default ``out/bench/estimation.json``): relH2, the chosen poles per input, time
 (median of ``--repeat`` runs, one BLAS thread), peak traced memory (tracemalloc, separate run), the time ratio to a
 plain numpy least-squares MIMO ARX(4) in the same process, and with ``--big N`` the peak RSS of one estimation on
-N samples in a child process (memory linearity; N = 1e6 must stay under 1 GB).
+N samples in a child process (memory linearity; N = 1e6 must stay under 1 GB).  With ``--seeds K`` relH2 is also
+measured on K realisations (seeds N, N + 1, ..., N + K - 1; the first is the peer benchmark's) and their median
+reported: one realisation says little about an estimator whose error is at the statistical limit.
 
-    python scripts/bench/estimation.py [--ns 2000,20000] [--repeat 3] [--big 1000000] [--json PATH]
+    python scripts/bench/estimation.py [--ns 2000,20000] [--repeat 3] [--seeds 1] [--big 1000000] [--json PATH]
 """
 import os
 
@@ -85,6 +87,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--ns", default="2000,20000")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--seeds", type=int, default=1, help="realisations for the relH2 median (seeds N, N+1, ...)")
     ap.add_argument("--big", type=int, default=0, help="also measure peak RSS at this N in a child process")
     ap.add_argument("--json", default="out/bench/estimation.json")
     ap.add_argument("--child", type=int, default=0, help=argparse.SUPPRESS)
@@ -118,6 +121,16 @@ def main():
                "peak_traced_mb": peak / 2**20, "n_poles": res.n_poles, "iterations": res.n_iterations,
                "poles": [[[float(p.real), float(p.imag)] for p in ps] for ps in res.poles],
                "fit_percent": res.fit_percent.tolist()}
+        if a.seeds > 1:
+            errs = [row["relH2"]]
+            for seed in range(N + 1, N + a.seeds):
+                u_s, y_s = make_data(N, seed, Gd)
+                errs.append(rel_h2(run_once(u_s, y_s).model, G_true))
+            row.update(relH2_seeds=errs, relH2_median=float(np.median(errs)),
+                       relH2_quartiles=[float(np.percentile(errs, 25)), float(np.percentile(errs, 75))])
+            print(f"N={N:6d}  relH2 over {a.seeds} seeds: median {row['relH2_median']:.4f}, quartiles "
+                  f"{row['relH2_quartiles'][0]:.4f}-{row['relH2_quartiles'][1]:.4f} (target {TARGETS.get(N)})",
+                  flush=True)
         rows.append(row)
         print(f"N={N:6d}  relH2={row['relH2']:.4f} (target {row['target_relH2']})  time={t_med:.3f} s "
               f"(x{row['ratio_to_arx4']:.0f} numpy ARX(4) = {arx_med * 1e3:.1f} ms)  peak traced "
