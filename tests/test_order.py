@@ -1,4 +1,6 @@
 """Tests of GOBF order selection (issue 5, select_order part)."""
+import warnings
+
 import control
 import matplotlib
 import numpy as np
@@ -187,3 +189,26 @@ def test_bad_inputs():
         sysid.select_order(data, orders=[0, 1])
     with pytest.raises(TypeError):
         sysid.select_order(data, orders=[1], bogus=True)
+
+
+def test_search_dof_with_delays_and_prefilter_nuisance():
+    """Two delay patterns (two output groups) and a recorded highpass prefilter (nuisance columns): the effective
+    count still adds the coefficients, the nuisance columns and a positive search share per pole."""
+    data, _ = _study_case("mimo_o2_real", 4, n=1500)
+    G, _ = PLANTS["mimo_o2_real"]
+    delayed = sysid.IOData(y=np.vstack([np.zeros((1, 2)), data.y[:-1]]) * [1, 0] + data.y * [0, 1],
+                           u=data.u, dt=1.0)       # output 1 one sample later
+    sel = sysid.select_order(delayed, orders=[1, 2, 3], delays=[[1, 1], [0, 0]])
+    t = sel.table
+    assert sel.best_order == 2
+    extra = (t["dof"] - t["n_params"]).to_numpy()
+    assert np.all(np.diff(extra) > 0) and np.all(extra > 0)
+    hp = sysid.highpass(data, zero=1e-4, pole=1e-3)
+    with warnings.catch_warnings():
+        # the prefilter's slow free-response columns are nearly collinear with slow basis functions
+        warnings.simplefilter("ignore", sysid.IllConditionedWarning)
+        sel_hp = sysid.select_order(hp, orders=[1, 2])
+    n_nuis = sel_hp.results[1].nuisance_params.shape[1]
+    assert n_nuis > 0
+    # n_params counts the nuisance coefficients of every output; dof as well, plus the search
+    assert np.all(sel_hp.table["dof"] > sel_hp.table["n_params"])
