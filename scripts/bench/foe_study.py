@@ -11,6 +11,11 @@ mdl, validation loss) and the hit rate of each (picks equal to the true order / 
 scan.
 
     python scripts/bench/foe_study.py [--seeds 5] [--n 3000] [--noise 0.05] [--plants a,b,...] [--json PATH]
+
+Measured (2 shared cores, one BLAS thread): default, 40 cases: FOE 36/40, FPE/AIC/AICc 31/40, BIC/MDL 40/40,
+validation loss 30/40; ``--seeds 10``, 80 cases: FOE 75/80 (at least 8/10 per plant), FPE/AIC 67/80, AICc 68/80,
+BIC/MDL 80/80, validation loss 58/80; ``--n 1000 --noise 0.2 --seeds 4``, 32 cases: FOE 29/32, FPE 27/32, BIC
+31/32.  No criterion under-fits in any of these runs.
 """
 import os
 
