@@ -673,14 +673,26 @@ def _add_pole(layout, alpha, j: int, rate: float):
 
 
 def _grow_poles(prob: _Problem, weights, *, n_max, fixed_orders=None, min_rate, criterion="bic",
-                n_grid: int = 9, patience: int = 2, max_iter: int = 4, n_start: int = 1):
+                n_grid: int = 9, patience: int = 2, max_iter: int = 4, n_start: int = 1, rng=0,
+                n_draws: int = 300):
     """Stage-wise pole search: start with one pole per input, then repeatedly add the (input, rate) that lowers
     the projected output-error cost most (grid over rates), refining all poles by variable projection after each
-    addition.  Returns the list of stage results (layout, alpha, fit, cost, orders)."""
+    addition.  Returns the list of stage results (layout, alpha, fit, cost, orders).
+
+    With ``criterion="foe"`` (automatic order) every stage also records ``search_excess``, the summed
+    pole-search degrees of freedom beyond the coefficients (:func:`_search_dof`, as :func:`sysid.select_order`
+    counts them), which :func:`_criterion_value` adds in place of one parameter per pole."""
     n_u = prob.n_inputs
+    n_y = prob.n_outputs
     n_max = list(n_max)
     target = None if fixed_orders is None else list(fixed_orders)
     rates = np.geomspace(max(min_rate * 1.5, 1e-6), 2.0, n_grid)
+    foe = criterion == "foe" and target is None
+    if foe:
+        gen = np.random.default_rng(rng)
+        dof_rates = np.geomspace(max(min_rate * 1.5, 1e-6), 2.0, 40)
+        excess = float(np.sum(_search_dof(prob, [[] for _ in range(n_u)], np.zeros(0), weights, dof_rates, gen,
+                                          n_draws) - n_y))
     # stage 1: one pole per input, chosen input by input on the rate grid
     layout = [[] for _ in range(n_u)]
     alpha = np.zeros(0)
@@ -708,6 +720,8 @@ def _grow_poles(prob: _Problem, weights, *, n_max, fixed_orders=None, min_rate, 
     alpha, fit, secs, info = _refine_poles(prob, layout, alpha, weights, max_iter=max_iter, tol=1e-6,
                                            min_rate=min_rate)
     stages.append(dict(layout=layout, alpha=alpha, cost=info["cost"][-1], n_iter=info["n_iter"]))
+    if foe:
+        stages[-1]["search_excess"] = excess
     best_crit, since_best = None, 0
     while True:
         orders = [sum(k) for k in layout]
@@ -721,10 +735,15 @@ def _grow_poles(prob: _Problem, weights, *, n_max, fixed_orders=None, min_rate, 
         cand = [j for j in range(n_u) if orders[j] < (n_max[j] if target is None else target[j])]
         if not cand:
             break
+        s_prev = _search_dof(prob, layout, alpha, weights, dof_rates, gen, n_draws) if foe else None
         layout, alpha, fit, secs, info = _add_and_refine(prob, layout, alpha, weights, cand, rates,
                                                          min_rate=min_rate, max_iter=max_iter, n_start=n_start,
                                                          truncation_start=n_start > 1)
         stages.append(dict(layout=layout, alpha=alpha, cost=info["cost"][-1], n_iter=info["n_iter"]))
+        if foe:
+            grown = [j for j in range(n_u) if sum(layout[j]) > orders[j]]
+            excess += float(sum(s_prev[j] - n_y for j in grown))
+            stages[-1]["search_excess"] = excess
         if target is None:
             crit = _criterion_value(prob, stages[-1], weights, criterion)
             if best_crit is None:
@@ -787,6 +806,39 @@ def _best_new_pole(prob: _Problem, layout, alpha, weights, cand, rates, *, top: 
         scored.sort(key=lambda t: -t[0])
         return [(j, c) for _, j, c in scored[:top]]
     return best[1], best[2]
+
+
+def _search_dof(prob, layout, alpha, weights, rates, rng, n_draws: int) -> np.ndarray:
+    """Per input ``j``: ``E[max_xi sum_i Z_i(xi)^2]``, the noise fit of the best new real pole ``xi`` (over *rates*)
+    appended to input ``j``'s cascade, with its coefficients (:mod:`sysid._order` documentation).
+
+    ``Z_i(xi) = e_i^T phi(xi) / |phi(xi)|`` for white unit noise ``e_i`` on output ``i`` and ``phi(xi)`` the candidate
+    regressor projected off the current model's regressors; ``Z_i`` over the grid is Gaussian with the correlation
+    matrix ``C`` of the projected candidates, drawn as ``F g`` with ``F F^T = C`` (independent per output)."""
+    secs = _layout_sections(layout, alpha) if len(alpha) else [[] for _ in layout]
+    n_cols = sum(s_.order for ss in secs for s_ in ss) + prob.nuisance.shape[1]
+    fit = _ls(prob, secs, method="gram") if n_cols else None
+    keep = prob.sel
+    out = np.zeros(len(layout))
+    bounds = list(zip(prob.bounds[:-1], prob.bounds[1:]))
+    for j in range(len(layout)):
+        ends = [(_channel_regressors(u[:, j], secs[j], allpass_out=True)[1] if secs[j] else u[:, j])
+                for u in prob.us]
+        X = np.column_stack([np.concatenate([_channel_regressors(w, [_section_real(float(np.exp(-c)))])[:, 0]
+                                             for w in ends]) for c in rates])
+        acc = np.zeros((len(rates), n_draws))
+        for g, (idx, row) in enumerate(prob.out_groups):
+            Xd = np.vstack([_shift(X[a:b], int(row[j])) for a, b in bounds])[keep]
+            Xp = fit.project_out(g, keep, Xd) if fit is not None else Xd
+            nrm = np.sqrt(np.sum(Xp * Xp, axis=0))
+            ok = nrm > 1e-12 * max(float(nrm.max()), 1e-300)
+            Xn = Xp[:, ok] / nrm[ok]
+            F = _sqrt_psd(Xn.T @ Xn)
+            for _ in idx:
+                z = F @ rng.standard_normal((F.shape[1], n_draws))
+                acc[ok] += z * z
+        out[j] = float(np.mean(np.max(acc, axis=0)))
+    return out
 
 
 def _add_and_refine(prob: _Problem, layout, alpha, weights, cand, rates, *, min_rate, max_iter, n_start=3,
@@ -947,6 +999,9 @@ def _criterion_value(prob: _Problem, stage, weights, criterion: str) -> float:
     """Information criterion of a stage on the weighted OE cost (N_eff = kept samples x outputs)."""
     n = int(prob.keep.sum()) * prob.n_outputs
     d = _n_model_params(prob, stage["layout"]) + prob.n_outputs * prob.nuisance.shape[1]
+    if criterion == "foe" and "search_excess" in stage:
+        # the poles counted by their search degrees of freedom instead of one parameter each
+        d += stage["search_excess"] - sum(sum(k) for k in stage["layout"])
     v = stage["cost"] / n
     if criterion == "bic":
         return n * np.log(v) + d * np.log(n)
@@ -1143,7 +1198,8 @@ def estimate_obf(data, *, poles=None, n_poles=None, n_repeat: int = 1, delays=No
         Whether given *poles* are discrete or continuous-time (rad/s).
     criterion : {"aic", "bic", "foe", "fpe"}
         Automatic order: information criterion on the weighted output-error cost over the stage-wise pole search
-        (d counts the coefficients and one parameter per pole).  Default ``"aic"``: on the benchmark plant it
+        (d counts the coefficients and one parameter per pole; for ``"foe"`` each pole is counted by the noise fit
+        of its search instead, as in :func:`sysid.select_order`).  Default ``"aic"``: on the benchmark plant it
         under-models less often than BIC, and under-modelling costs more accuracy than one spare pole.
     n_poles_max : int, optional
         Automatic order: largest number of poles per input tried (default ``min(10, ...)`` limited by the data).
@@ -1263,7 +1319,8 @@ def estimate_obf(data, *, poles=None, n_poles=None, n_repeat: int = 1, delays=No
                     zip(layout, np.cumsum([0] + [sum(k) for k in layout])[:-1],
                         np.cumsum([sum(k) for k in layout]))]
         search_info = dict(
-            stages=[dict(orders=[sum(k) for k in s["layout"]], cost=s["cost"], criterion=c, n_iter=s["n_iter"])
+            stages=[dict(orders=[sum(k) for k in s["layout"]], cost=s["cost"], criterion=c, n_iter=s["n_iter"],
+                         **({"search_excess_dof": s["search_excess"]} if "search_excess" in s else {}))
                     for s, c in zip(stages, crits)],
             picked=pick, n_iter=n_iter_total, search_samples=int(sub.keep.sum()),
             final_iterations=int(info["n_iter"]), status=info["status"], criterion=criterion)
@@ -1293,8 +1350,8 @@ def _final_fit(exps, prob, poles_in, n_repeat, D, tinfo, weights, search_info, a
         if cond > 1e8:
             warnings.warn(f"the GOBF regressors are ill-conditioned (diagonal ratio of the QR factor {cond:.1e}): "
                           "poles nearly coincide, lie too close to z = 1 for the record length, or the input does "
-                          "not excite them; the coefficients and their covariance are unreliable", IllConditionedWarning,
-                          stacklevel=3)
+                          "not excite them; the coefficients and their covariance are unreliable",
+                          IllConditionedWarning, stacklevel=3)
         Rinv_T = scipy.linalg.solve_triangular(R, np.eye(R.shape[0]), trans="T")  # R^{-T}: p x p, triangular solve
         for i in idx:
             s2 = float(fit.resid[keep, i] @ fit.resid[keep, i]) / max(n_keep - p_tot, 1)

@@ -56,9 +56,8 @@ import pandas as pd
 from ._data import IOData, as_experiments
 from ._errors import DataError
 from ._lti import simulate
-from ._obf import (OBFResult, _add_all_and_refine, _add_pole, _channel_regressors, _final_fit, _initial_weights,
-                   _layout_sections, _ls, _poles_from_groups, _prepare, _refine_poles, _section_real, _shift,
-                   _sqrt_psd, _vp_residual)
+from ._obf import (OBFResult, _add_all_and_refine, _add_pole, _final_fit, _initial_weights, _poles_from_groups,
+                   _prepare, _refine_poles, _search_dof, _vp_residual)
 from ._util import check_choice, check_int, check_positive, describe
 
 __all__ = ["select_order", "OrderSelection"]
@@ -134,39 +133,6 @@ class OrderSelection:
         ax.set_ylabel("normalised loss / criterion")
         ax.legend(fontsize=8)
         return ax
-
-
-def _search_dof(prob, layout, alpha, weights, rates, rng, n_draws: int) -> np.ndarray:
-    """Per input ``j``: ``E[max_xi sum_i Z_i(xi)^2]``, the noise fit of the best new real pole ``xi`` (over *rates*)
-    appended to input ``j``'s cascade, with its coefficients (module documentation).
-
-    ``Z_i(xi) = e_i^T phi(xi) / |phi(xi)|`` for white unit noise ``e_i`` on output ``i`` and ``phi(xi)`` the candidate
-    regressor projected off the current model's regressors; ``Z_i`` over the grid is Gaussian with the correlation
-    matrix ``C`` of the projected candidates, drawn as ``F g`` with ``F F^T = C`` (independent per output)."""
-    secs = _layout_sections(layout, alpha) if len(alpha) else [[] for _ in layout]
-    n_cols = sum(s_.order for ss in secs for s_ in ss) + prob.nuisance.shape[1]
-    fit = _ls(prob, secs, method="gram") if n_cols else None
-    keep = prob.sel
-    out = np.zeros(len(layout))
-    bounds = list(zip(prob.bounds[:-1], prob.bounds[1:]))
-    for j in range(len(layout)):
-        ends = [(_channel_regressors(u[:, j], secs[j], allpass_out=True)[1] if secs[j] else u[:, j])
-                for u in prob.us]
-        X = np.column_stack([np.concatenate([_channel_regressors(w, [_section_real(float(np.exp(-c)))])[:, 0]
-                                             for w in ends]) for c in rates])
-        acc = np.zeros((len(rates), n_draws))
-        for g, (idx, row) in enumerate(prob.out_groups):
-            Xd = np.vstack([_shift(X[a:b], int(row[j])) for a, b in bounds])[keep]
-            Xp = fit.project_out(g, keep, Xd) if fit is not None else Xd
-            nrm = np.sqrt(np.sum(Xp * Xp, axis=0))
-            ok = nrm > 1e-12 * max(float(nrm.max()), 1e-300)
-            Xn = Xp[:, ok] / nrm[ok]
-            F = _sqrt_psd(Xn.T @ Xn)
-            for _ in idx:
-                z = F @ rng.standard_normal((F.shape[1], n_draws))
-                acc[ok] += z * z
-        out[j] = float(np.mean(np.max(acc, axis=0)))
-    return out
 
 
 def _validation_loss(result: OBFResult, val: list[IOData]) -> np.ndarray:

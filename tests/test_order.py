@@ -212,3 +212,18 @@ def test_search_dof_with_delays_and_prefilter_nuisance():
     assert n_nuis > 0
     # n_params counts the nuisance coefficients of every output; dof as well, plus the search
     assert np.all(sel_hp.table["dof"] > sel_hp.table["n_params"])
+
+
+def test_estimate_obf_foe_counts_the_pole_search():
+    """estimate_obf(criterion="foe") counts the poles of its stage-wise search as select_order does: every stage
+    records the search degrees of freedom beyond the coefficients, growing with each pole added, more than one per
+    pole; the automatic order is the true one on this 2x2 plant."""
+    data, order = _study_case("mimo_o2_real", 21)
+    res = sysid.estimate_obf(data, criterion="foe")
+    st = res.search["stages"]
+    ex = [s["search_excess_dof"] for s in st]
+    n_poles = [sum(s["orders"]) for s in st]
+    assert all(e > n for e, n in zip(ex, n_poles))
+    assert np.all(np.diff(ex) > 0)
+    assert res.n_poles == [order, order]
+    assert "search_excess_dof" not in sysid.estimate_obf(data, criterion="aic").search["stages"][0]
