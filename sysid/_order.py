@@ -4,8 +4,10 @@
 same number for every input; the basis is repeated ``n_repeat`` times on top).  The scan is nested: the poles of
 order ``n + 1`` start from those of order ``n`` plus one new real pole per input (the one whose basis function,
 appended to that input's Takenaka-Malmquist cascade, lowers the output error most: a rank-one update), refined by
-variable projection.  Regressors and the previous order's poles are reused (``scripts/bench/order.py`` measures
-the cost).
+variable projection; each order's starts (the screening start and a balanced-truncation start) are refined to a
+loose tolerance before the best is kept.  The previous order's poles are reused: on the 2x2 plant of
+``scripts/bench/order.py`` (N = 3000) a scan over orders 1-10 costs 1.7 times one fixed-order fit at order 10 and
+8 times one automatic fit (which stops at order 4 on that plant).
 
 Criteria (per output ``i``, ``N`` samples in the cost, ``V_i`` the mean squared output error of the refined model
 of that order on the estimation data, ``var_i`` the variance of output ``i``):

@@ -7,6 +7,9 @@ On a simulated 2x2 plant of known order (two poles per input, GBN inputs, 5 % ou
 prints the ratio scan / single fit (target of issue 5: about 3 or less) and the order each criterion picks.
 JSON to ``out/bench/order.json`` (``--json PATH``).
 
+Measured (2 shared cores, load about 2, one BLAS thread, 5 repeats): scan 0.46 s; automatic fit 0.06 s (ratio
+8.2); fixed-order fit n_poles=2 0.05 s (ratio 8.8); n_poles=10 0.26 s (ratio 1.7).  Every criterion picks 2.
+
     python scripts/bench/order.py [--n 3000] [--repeat 3] [--json PATH]
 """
 import os
