@@ -48,6 +48,10 @@ PLANTS = {
     "mimo_o1": (control.ss(np.diag([0.9, 0.75]), np.eye(2), [[0.1, 0.25], [-0.15, 0.2]], 0, 1.0), 1),
     "mimo_o2_real": (control.ss(np.diag([0.9, 0.6, 0.8, 0.5]), [[1, 0], [1, 0], [0, 1], [0, 1.0]],
                                 [[0.1, 0.3, 0.2, -0.4], [-0.2, 0.5, 0.1, 0.3]], 0, 1.0), 2),
+    # a complex pair (0.7 +- 0.33j) on input 1, a slow and a fast real pole on input 2
+    "mimo_o2_mixed": (control.ss([[1.4, -0.6, 0, 0], [1, 0, 0, 0], [0, 0, 0.95, 0], [0, 0, 0, 0.7]],
+                                 [[1, 0], [0, 0], [0, 1], [0, 1.0]],
+                                 [[0.1, 0.05, 0.04, -0.2], [-0.05, 0.1, 0.03, 0.25]], 0, 1.0), 2),
 }
 
 
@@ -66,13 +70,13 @@ def _study_case(name, seed, n=3000, noise=0.05):
 def test_foe_picks_true_order_on_known_plants():
     """Issue 5: FOE picks the true order in at least 4 of 5 cases (SISO and 2x2 plants of order 1-3, real and
     complex poles, N = 3000 GBN samples, 5 % output noise, orders 1-5).  Seeds fixed in advance and distinct from
-    those of the study script.  Measured here: FOE 19/21; with the plain parameter count (the fpe column) 15/21
-    and BIC 21/21.  The study (``scripts/bench/foe_study.py --seeds 10``, 80 cases): FOE 75/80, FPE/AIC 67/80,
-    AICc 68/80, BIC/MDL 80/80, validation loss 58/80; FOE never under-fits."""
+    those of the study script.  Measured here (8 plants x 4 seeds): FOE 29/32; with the plain parameter count
+    (the fpe column) 25/32 and BIC 32/32.  The study (``scripts/bench/foe_study.py --seeds 10``, 80 cases): FOE
+    75/80, FPE/AIC 67/80, AICc 68/80, BIC/MDL 80/80, validation loss 58/80; FOE never under-fits."""
     hits = {"foe": 0, "fpe": 0, "bic": 0}
     n_cases = 0
     for name in PLANTS:
-        for seed in (11, 12, 13):
+        for seed in (11, 12, 13, 14):
             data, order = _study_case(name, seed)
             sel = sysid.select_order(data, orders=range(1, 6))
             t = sel.table
@@ -189,6 +193,8 @@ def test_bad_inputs():
         sysid.select_order(data, orders=[0, 1])
     with pytest.raises(TypeError):
         sysid.select_order(data, orders=[1], bogus=True)
+    with pytest.raises(ValueError, match="n_draws"):
+        sysid.select_order(data, orders=[1], n_draws=0)
 
 
 def test_search_dof_with_delays_and_prefilter_nuisance():
