@@ -127,17 +127,23 @@ class CheckResult:
 
     def to_dataframe(self) -> pd.DataFrame:
         """Step responses, one row per time sample: columns ``y{i}_r{k}``, ``u{j}_r{k}``."""
-        cols = {"t": self.t}
-        for k in range(self.y.shape[2]):
-            for i in range(self.y.shape[1]):
-                cols[f"y{i + 1}_r{k + 1}"] = self.y[:, i, k]
-            for j in range(self.u.shape[1]):
-                cols[f"u{j + 1}_r{k + 1}"] = self.u[:, j, k]
-        return pd.DataFrame(cols)
+        return steps_dataframe(self.t, self.y, self.u)
 
     def plot(self, ax=None, *, label=None, **kw):
         """Step responses in the paper's Fig. 7 layout: a grid (outputs + inputs) x references; returns the axes."""
         return plot_steps([(self.t, self.y, self.u, label or self.name)], ax=ax, **kw)
+
+
+def steps_dataframe(t, y, u) -> pd.DataFrame:
+    """Set-point step responses as a table, one row per time sample: columns ``t``, ``y{i}_r{k}``, ``u{j}_r{k}``
+    (output i / input j for a unit step on reference k); *y* is (n_t, n_y, n_r), *u* is (n_t, n_u, n_r)."""
+    cols = {"t": t}
+    for k in range(y.shape[2]):
+        for i in range(y.shape[1]):
+            cols[f"y{i + 1}_r{k + 1}"] = y[:, i, k]
+        for j in range(u.shape[1]):
+            cols[f"u{j + 1}_r{k + 1}"] = u[:, j, k]
+    return pd.DataFrame(cols)
 
 
 def plot_steps(curves, ax=None, **line_kw):

@@ -39,7 +39,7 @@ from sysid._errors import SolverError
 from sysid._lti import freqresp
 from sysid._util import check_choice, check_int, check_nonnegative, check_positive, describe
 
-from ._check import CheckResult, evaluate_loop, plot_steps
+from ._check import CheckResult, evaluate_loop, plot_steps, steps_dataframe
 from ._lti import (DENSE_OMEGA, as_weight, check_continuous_model, check_omega, check_scaling, check_time_grid,
                    coupling_matrix, entrywise_statespace, foh_matrix, scale_plant, sigma_max, step_states,
                    unscale_controller)
@@ -382,13 +382,7 @@ class QParamResult:
 
     def to_dataframe(self) -> pd.DataFrame:
         """Design-grid step responses, one row per sample."""
-        cols = {"t": self.t}
-        for k in range(self.y.shape[2]):
-            for i in range(self.y.shape[1]):
-                cols[f"y{i + 1}_r{k + 1}"] = self.y[:, i, k]
-            for j in range(self.u.shape[1]):
-                cols[f"u{j + 1}_r{k + 1}"] = self.u[:, j, k]
-        return pd.DataFrame(cols)
+        return steps_dataframe(self.t, self.y, self.u)
 
     def plot(self, ax=None, *, others=(), **kw):
         """Paper Fig. 7 style: set-point step responses of K0 (and of *others*: CheckResult/PIResult) on one grid."""
