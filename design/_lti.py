@@ -15,7 +15,7 @@ import numpy as np
 import scipy.linalg
 import control
 
-from sysid._lti import freqresp, is_discrete
+from sysid._lti import as_statespace, freqresp, is_discrete
 from sysid._util import check_finite_array, describe
 
 __all__: list[str] = []   # private helpers; the public names live in the other modules
@@ -47,48 +47,7 @@ def entrywise_statespace(sys) -> control.StateSpace:
     """
     if isinstance(sys, control.StateSpace):
         return sys
-    ny, nu = sys.noutputs, sys.ninputs
-    blocks = []
-    for i in range(ny):
-        for j in range(nu):
-            num = np.atleast_1d(np.asarray(sys.num[i][j], dtype=float))
-            den = np.atleast_1d(np.asarray(sys.den[i][j], dtype=float))
-            num = np.trim_zeros(num, "f") if np.any(num) else np.array([0.0])
-            if not np.any(num):
-                continue
-            a, b, c, d = _siso_tf2ss(num, den)
-            blocks.append((i, j, a, b, c, d))
-    n = sum(b[2].shape[0] for b in blocks)
-    A = np.zeros((n, n))
-    B = np.zeros((n, nu))
-    C = np.zeros((ny, n))
-    D = np.zeros((ny, nu))
-    k = 0
-    for i, j, a, b, c, d in blocks:
-        m = a.shape[0]
-        A[k:k + m, k:k + m] = a
-        B[k:k + m, j] = b[:, 0]
-        C[i, k:k + m] = c[0]
-        D[i, j] += d[0, 0]
-        k += m
-    return control.ss(A, B, C, D, inputs=list(sys.input_labels), outputs=list(sys.output_labels))
-
-
-def _siso_tf2ss(num, den):
-    """Observable-canonical-free realisation of a proper SISO tf via scipy (balanced afterwards by scaling)."""
-    import scipy.signal
-
-    if len(num) > len(den):
-        raise ValueError("the model must be proper (numerator degree <= denominator degree)")
-    a, b, c, d = scipy.signal.tf2ss(num, den)
-    if a.size == 0:
-        return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.atleast_2d(d)
-    # diagonal similarity balancing keeps companion forms of slow, widely spread poles well scaled
-    _, (sca, _perm) = scipy.linalg.matrix_balance(a, permute=False, separate=True)
-    a = a * sca[None, :] / sca[:, None]
-    b = b / sca[:, None]
-    c = c * sca[None, :]
-    return a, b, c, np.atleast_2d(d)
+    return as_statespace(sys)
 
 
 def to_statespace(sys) -> control.StateSpace:

@@ -85,6 +85,8 @@ def _tf_to_block_ss(sys: "control.TransferFunction") -> "control.StateSpace":
     D = np.zeros((ny, nu))
     for i in range(ny):
         for j in range(nu):
+            if not np.any(np.asarray(sys.num[i][j], dtype=float)):
+                continue  # a zero element needs no states
             a, b, c, d = _siso_ss(sys.num[i][j], sys.den[i][j])
             D[i, j] = d[0, 0]
             if a.shape[0]:
