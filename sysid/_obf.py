@@ -484,14 +484,17 @@ def _layout_sections(layout, alpha):
     return secs
 
 
-def _vp_residual(prob: _Problem, layout, alpha, weights, *, jacobian: bool):
+def _vp_residual(prob: _Problem, layout, alpha, weights, *, jacobian: bool, fit: "_Fit | None" = None,
+                 secs=None):
     """Weighted output-error residual ``r`` of the projected (separable) problem and, optionally, the Gauss-Newton
     normal equations ``(J^T J, J^T r)`` of its Kaufman Jacobian ``J = -(I - P_Phi) d(Phi theta)/d alpha``.
 
     Returns ``(r, (H, g) or None, fit, sections)``.  J itself is never stored whole (memory linear in N with a
-    small constant: one (N, n_params, n_outputs) block per output group)."""
-    secs = _layout_sections(layout, alpha)
-    fit = _ls(prob, secs, method="gram")
+    small constant: one (N, n_params, n_outputs) block per output group).  A *fit* (with its *secs*) already
+    computed at *alpha* is reused instead of solving the least-squares problem again."""
+    if fit is None:
+        secs = _layout_sections(layout, alpha)
+        fit = _ls(prob, secs, method="gram")
     keep = prob.sel
     r = (fit.resid[keep] * weights).T.ravel()
     if not jacobian:
@@ -578,11 +581,12 @@ def _refine_poles(prob: _Problem, layout, alpha0, weights, *, max_iter: int = 50
             if _slowest_rate(layout, trial) < min_rate:
                 lam *= 4.0
                 continue
-            rt, _, _, _ = _vp_residual(prob, layout, trial, weights, jacobian=False)
+            rt, _, fit_t, secs_t = _vp_residual(prob, layout, trial, weights, jacobian=False)
             ct = float(rt @ rt)
             if np.isfinite(ct) and ct < cost:
                 accepted = True
                 break
+            fit_t = secs_t = None      # one fit held at a time (memory)
             lam *= 4.0
         if not accepted:
             status = "converged (no decrease)"
@@ -598,8 +602,9 @@ def _refine_poles(prob: _Problem, layout, alpha0, weights, *, max_iter: int = 50
             # poles by a negligible fraction of their standard error)
             status = "converged"
             break
-        r, (H, g), fit, secs = _vp_residual(prob, layout, alpha, weights, jacobian=True)
-        fit = None
+        # the accepted trial's fit gives the Jacobian (no second least-squares solve at the same poles)
+        r, (H, g), _, _ = _vp_residual(prob, layout, alpha, weights, jacobian=True, fit=fit_t, secs=secs_t)
+        fit_t = secs_t = None
     return alpha, None, _layout_sections(layout, alpha), dict(n_iter=n_iter, status=status, cost=history)
 
 
