@@ -1173,7 +1173,7 @@ def _initial_weights(prob: _Problem) -> np.ndarray:
 
 def estimate_obf(data, *, poles=None, n_poles=None, n_repeat: int = 1, delays=None, domain: str = "z",
                  criterion: str = "aic", n_poles_max: int | None = None, transient="auto",
-                 max_iter: int = 50, search_samples: int = 4000,
+                 max_iter: int = 50, search_samples: int = 5000,
                  max_time_constant: float | None = None) -> "OBFResult":
     """Estimate a MIMO output-error model with generalised orthonormal basis functions (GOBF).
 
@@ -1220,7 +1220,10 @@ def estimate_obf(data, *, poles=None, n_poles=None, n_repeat: int = 1, delays=No
     search_samples : int
         Automatic poles on long records (more than 1.25 times this): the stage-wise search and the choice of the
         order run on the leading *search_samples* samples; the poles picked are then refined on all the data.
-        Default 4000.
+        Default 5000: on the benchmark recipe at N = 20000 (``scripts/bench/estimation.py``) 4000 leading
+        samples sometimes under-model an input or stop in a local minimum (relH2 0.0053 and 0.0061 on 2 of 9
+        seeds), 5000 did not on 21 seeds (median relH2 over seeds 20000-20008: 0.0032 -> 0.0030; over 21 seeds
+        0.0027 -> 0.0026), for about 15 % more time.
 
     Returns
     -------

@@ -229,6 +229,38 @@ def test_benchmark_recipe_n2000():
     assert np.all(np.abs(np.linalg.eigvals(res.model.A)) < 1)
 
 
+
+def _eq19_discrete_poles():
+    """Per input, the distinct poles of the eq. (19) column (both outputs), ZOH at 60 s."""
+    from sysid import paper
+
+    G = paper.plant()
+    out = []
+    for j in range(2):
+        s = np.unique(np.round(np.concatenate([np.roots(G.den[i][j]) for i in range(2)]), 12))
+        out.append(np.exp(s * 60.0))
+    return out
+
+
+@pytest.mark.parametrize("seed", [20004, 20007])
+def test_benchmark_recipe_n20000_search_reaches_true_pole_cost(seed):
+    """On these realisations a search on the leading 4000 samples stopped 92 and 14-30 noise variances above the
+    least-squares fit with the true poles (under-modelled input 1 / local minimum; relH2 0.0053 and 0.0061).
+    The automatic search must reach at most the true-pole cost per output (it has at least the true orders) and
+    the issue's N = 20000 accuracy."""
+    u, y, Gd = _bench_data(20000, seed)
+    d = sysid.IOData(y=y, u=u, dt=60.0, inputs=["u1", "u2"], outputs=["y1", "y2"])
+    res = sysid.estimate_obf(d)
+    ref = sysid.estimate_obf(d, poles=_eq19_discrete_poles())
+    ss = np.sum(np.asarray(res.residuals) ** 2, axis=0)
+    ss_ref = np.sum(np.asarray(ref.residuals) ** 2, axis=0)
+    sigma2 = ss_ref / len(y)
+    assert np.all(ss <= ss_ref + sigma2), (ss - ss_ref) / sigma2
+    w = np.logspace(-4, np.log10(0.05), 50)
+    rel = _rel_err(sysid._lti.freqresp(res.model, w), sysid._lti.freqresp(Gd, w))
+    assert rel <= 0.003, rel
+
+
 # ---------------------------------------------------------------------------------------------- real data
 def _evaporator():
     ev = np.loadtxt(f"{DATA}/evaporator.dat")
