@@ -10,7 +10,8 @@ The data flow, and where each step lives:
   :func:`rbs`, :func:`multisine` (:class:`Multisine`).
 * **preprocessing**, each step returning a new :class:`IOData` -- :func:`shift`, :func:`estimate_delays`
   (:class:`DelayEstimate`), :func:`remove_means`, :func:`detrend`, :func:`scale`, :func:`highpass`
-  (:func:`highpass_filter`), :func:`decimate`, :func:`resample`.
+  (:func:`highpass_filter`), :func:`decimate`, :func:`resample`; :func:`apply_history` repeats a recorded chain
+  on other data (a validation run).
 * **estimation** -- :func:`obf_basis`, :func:`estimate_obf` (GOBF output-error models, :class:`OBFResult`,
   :class:`OBFFrequencyResponse`); :func:`select_order` (FOE and the classical criteria, :class:`OrderSelection`).
   Models are python-control objects, stored with :func:`save_model` / :func:`load_model` (:func:`add_io_delay`).
@@ -38,8 +39,8 @@ from ._errors import DataError, IllConditionedWarning, SolverError, SysidError
 from ._data import IOData, as_experiments, history_scaling, jsonable
 from ._io import LogInfo, inspect_csv, read_csv, write_csv
 from ._signals import GBN_RULES, GBNDesign, Multisine, gbn, gbn_design, gbn_spectrum, multisine, prbs, rbs
-from ._preprocess import (DelayEstimate, decimate, detrend, estimate_delays, highpass, highpass_filter,
-                          remove_means, resample, scale, shift)
+from ._preprocess import (DelayEstimate, apply_history, decimate, detrend, estimate_delays, highpass,
+                          highpass_filter, remove_means, resample, scale, shift)
 from ._obf import OBFFrequencyResponse, OBFResult, estimate_obf, obf_basis
 from ._modelio import add_io_delay, load_model, save_model
 from ._order import OrderSelection, select_order
@@ -63,7 +64,7 @@ __all__ = [
     "gbn", "gbn_spectrum", "gbn_design", "GBNDesign", "GBN_RULES", "prbs", "rbs", "multisine", "Multisine",
     # preprocessing
     "shift", "estimate_delays", "DelayEstimate", "remove_means", "detrend", "scale", "highpass", "highpass_filter",
-    "decimate", "resample",
+    "decimate", "resample", "apply_history",
     # estimation, order, model files
     "obf_basis", "estimate_obf", "OBFResult", "OBFFrequencyResponse", "select_order", "OrderSelection",
     "save_model", "load_model", "add_io_delay",

@@ -19,7 +19,7 @@ from ._errors import DataError
 from ._util import check_choice, check_int, check_positive
 
 __all__ = ["shift", "estimate_delays", "DelayEstimate", "remove_means", "detrend", "scale", "highpass",
-           "highpass_filter", "decimate", "resample"]
+           "highpass_filter", "decimate", "resample", "apply_history"]
 
 
 def _check_data(data) -> IOData:
@@ -499,3 +499,67 @@ def resample(data: IOData, dt: float, *, max_denominator: int = 100) -> IOData:
 
     step = {"step": "resample", "up": up, "down": down, "dt_before": data.dt, "dt": actual}
     return _per_segment(data, fn, step=step, dt=actual)
+
+
+# ---------------------------------------------------------------------------------------------- replay
+_REPLAYED = ("shift", "remove_means", "detrend", "scale", "highpass", "decimate", "resample")
+_NOT_DATA_STEPS = ("read_csv",)
+
+
+def apply_history(data: IOData, history, *, refit_offsets: bool = False) -> IOData:
+    """Apply the preprocessing steps recorded in *history* to other data (e.g. a validation run).
+
+    Each recorded step is repeated with its recorded parameters: the same delays (``shift``), the same offsets
+    (``remove_means`` and constant ``detrend``: the *estimation* data's operating point, unless
+    ``refit_offsets=True`` recomputes them on *data*), the same scaling, highpass filter, decimation and resampling.
+    A linear ``detrend`` is refitted on *data* (a trend in time belongs to its own record).  ``read_csv`` steps and
+    entries of estimators (``"estimate_..."`` and other steps that do not transform data) are skipped.
+
+    Parameters
+    ----------
+    data : IOData
+        Data with the same channels as those the history was recorded on.
+    history : list of dict
+        ``IOData.history`` of the preprocessed estimation data, or a model file's ``history``.
+
+    Returns
+    -------
+    IOData
+        The preprocessed copy, with every replayed step appended to its history (``"replayed": True``).
+    """
+    data = _check_data(data)
+    out = data
+    for k, h in enumerate(history):
+        if not isinstance(h, dict) or "step" not in h:
+            raise ValueError(f"history[{k}] must be a dict with a 'step' key, got {h!r}")
+        step = h["step"]
+        if step not in _REPLAYED:
+            continue
+        if step == "shift":
+            out = shift(out, h["delays_samples"])
+        elif step in ("remove_means", "detrend") and h.get("kind", "constant") == "constant":
+            if refit_offsets:
+                out = remove_means(out)
+            else:
+                yo = np.asarray(h["y_offset"], float)
+                uo = np.asarray(h["u_offset"], float)
+                if yo.shape != (out.n_outputs,) or uo.shape != (out.n_inputs,):
+                    raise ValueError(f"history[{k}] ({step}) has offsets for {yo.size} outputs and {uo.size} "
+                                     f"inputs; the data have {out.n_outputs} and {out.n_inputs}")
+                out = out.replace(y=out.y - yo, u=out.u - uo, step={**h, "replayed": True})
+                continue
+        elif step == "detrend":
+            out = detrend(out, kind="linear")
+        elif step == "scale":
+            out = scale(out, output_scale=h["output_scale"], input_scale=h["input_scale"])
+        elif step == "highpass":
+            out = highpass(out, zero=h["zero"], pole=h["pole"], order=h["order"],
+                           discard=h.get("discarded_samples_per_segment", 0) * out.dt)
+        elif step == "decimate":
+            out = decimate(out, h["factor"], ftype=h.get("ftype", "iir"), order=h.get("order"))
+        elif step == "resample":
+            out = resample(out, h["dt"])
+        hist = out.history
+        hist[-1]["replayed"] = True
+        out = out.replace(history=hist)
+    return out

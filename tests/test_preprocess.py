@@ -120,3 +120,33 @@ def test_decimate_and_resample():
     assert r.dt == 2.5 and r.n_samples == 800
     with pytest.raises(ValueError, match="factor"):
         sysid.decimate(d, 0)
+
+
+def test_apply_history_repeats_the_chain_on_other_data():
+    L, R = sysid.paper.scaling()
+
+    def log(seed):
+        r = np.random.default_rng(seed)
+        return IOData(0.6 + 0.05 * r.standard_normal((600, 2)), 0.04 + 0.005 * r.standard_normal((600, 2)), 60.0)
+
+    est, val = log(1), log(2)
+    chain = sysid.highpass(sysid.scale(sysid.remove_means(sysid.shift(est, 2)), output_scale=L, input_scale=R))
+    again = sysid.apply_history(est, chain.history)
+    np.testing.assert_allclose(again.y, chain.y, atol=1e-12)
+    np.testing.assert_allclose(again.u, chain.u, atol=1e-12)
+    v = sysid.apply_history(val, chain.history)
+    assert [h["step"] for h in v.history] == ["shift", "remove_means", "scale", "highpass"]
+    assert all(h["replayed"] for h in v.history)
+    # the estimation data's operating point is removed, not the validation run's own means
+    shifted = sysid.shift(val, 2)
+    yo = np.array(chain.history[1]["y_offset"])
+    ref = sysid.highpass(sysid.scale(shifted.replace(y=shifted.y - yo, u=shifted.u - chain.history[1]["u_offset"]),
+                                     output_scale=L, input_scale=R))
+    np.testing.assert_allclose(v.y, ref.y, atol=1e-12)
+    refit = sysid.apply_history(val, chain.history, refit_offsets=True)
+    assert not np.allclose(refit.y, v.y)
+    with pytest.raises(ValueError, match="shape"):
+        sysid.apply_history(val.select(outputs=[0]), chain.history)
+    no_shift = [h for h in chain.history if h["step"] != "shift"]
+    with pytest.raises(ValueError, match="offsets for"):
+        sysid.apply_history(val.select(outputs=[0]), no_shift)
