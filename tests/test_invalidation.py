@@ -298,3 +298,30 @@ def test_real_data_dryer(shared_data):
     np.testing.assert_allclose(np.convolve(c.markov[:400, 0, 0], z)[:400] + c.noise[:, 0], v,
                                atol=1e-8 * np.linalg.norm(v))
     assert np.linalg.norm(c.noise) <= 0.5 * np.linalg.norm(e) * (1 + 1e-9)
+
+
+def test_cli_uncertainty_replays_the_models_preprocessing(tmp_path):
+    """A model fitted on prefiltered, scaled data is invalidated on the log treated the same way."""
+    import json
+
+    from sysid.cli import main
+
+    rng = np.random.default_rng(3)
+    n = 400
+    u = np.repeat(rng.choice([-1.0, 1.0], size=(n // 10, 1)), 10, axis=0)
+    y = scipy.signal.lfilter(B_G, A_G, u[:, 0])[:, None] + 0.01 * rng.standard_normal((n, 1))
+    drift = np.linspace(0.0, 1.0, n)[:, None] ** 2 * np.abs(y).max()     # slow drift the highpass removes
+    raw = IOData(5.0 + 2.0 * (y + drift), 1.0 + 0.5 * u, 60.0, inputs=["u1"], outputs=["y1"])
+    # a highpass whose start-up transient (tau = 200 s) is discarded: the filtered relation y_F = G u_F is exact
+    prep = sysid.highpass(sysid.scale(sysid.remove_means(raw), output_scale=0.5, input_scale=0.5), pole=5e-3,
+                          zero=1e-5, order=4, discard=4000.0)
+    G = control.tf(B_G, A_G, 60.0, inputs=["u1"], outputs=["y1"])
+    sysid.save_model(tmp_path / "m.json", G, history=prep.history)
+    sysid.write_csv(tmp_path / "d.csv", raw)
+    out = tmp_path / "w.json"
+    assert main(["uncertainty", str(tmp_path / "m.json"), str(tmp_path / "d.csv"), "--time", "time",
+                 "--noise-bound", "0.25", "--order", "1", "-o", str(out)]) == 0
+    lm = np.asarray(json.loads(out.read_text())["bounds"]["l_m"])
+    # once preprocessed like the estimation data, the drift is gone: the data are the model's output plus noise
+    assert lm.max() < 0.05
+    # (offsets and scaling alone would leave the drift in: ADMM then needs a noise norm of about 2, far above it)

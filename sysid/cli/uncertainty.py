@@ -5,7 +5,9 @@ Steps (the paper's section 4.4, method.md §5-6):
 
 1. the model (:func:`sysid.load_model`, in the *scaled* units it was fitted in, with its stored dead time for a
    sampled model) and the log (:func:`sysid.read_csv`; the model's signal names are the default columns),
-   brought to the model's units with the offsets and scalings of the model file (``ys = L (y - y_off)``,
+   brought to the model's units: when the model file records the preprocessing of its estimation data, that
+   chain is repeated (:func:`sysid.apply_history`: delays, operating point, eq. (18) scaling, highpass prefilter);
+   otherwise the offsets and scalings of the model file are applied (``ys = L (y - y_off)``,
    ``us = R^-1 (u - u_off)``);
 2. the invalidation part ``l_m(omega)``: ``--method constant`` (default) is the certified ``gamma_min`` of
    :func:`sysid.invalidate` at every frequency; ``bands`` the band-wise invalidation and ``smith-doyle`` the
@@ -51,6 +53,9 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+_REPLAYED = ("shift", "remove_means", "detrend", "scale", "highpass", "decimate", "resample")
+
+
 def _scaled_data(args, model, info):
     from .._io import read_csv
 
@@ -64,6 +69,13 @@ def _scaled_data(args, model, info):
     if args.resample is not None:
         kw["resample"] = args.resample
     data = read_csv(args.data, **kw)
+    history = info.get("history") or []
+    if any(h.get("step") in _REPLAYED for h in history):
+        # the model file records its data's preprocessing: repeat it (delays, operating point, eq. 18 scaling,
+        # highpass prefilter) so the model is invalidated on data treated as its estimation data were
+        from .._preprocess import apply_history
+
+        return apply_history(data, history)
     L = np.asarray(info.get("output_scale") if info.get("output_scale") is not None else np.eye(data.n_outputs))
     R = np.asarray(info.get("input_scale") if info.get("input_scale") is not None else np.eye(data.n_inputs))
     yoff = np.asarray(info.get("y_offset") if info.get("y_offset") is not None else np.zeros(data.n_outputs))
@@ -95,7 +107,8 @@ def run(args):
         if out and Path(out).exists() and not args.force:
             raise FileExistsError(f"output {out!r} exists; pass --force to overwrite it")
     model, info = sysid.load_model(args.model, scaled=True, info=True)
-    if is_discrete(model) and np.any(np.asarray(info.get("io_delay") or 0) != 0):
+    replays_shift = any(h.get("step") == "shift" for h in info.get("history") or [])
+    if is_discrete(model) and not replays_shift and np.any(np.asarray(info.get("io_delay") or 0) != 0):
         model, info = sysid.load_model(args.model, scaled=True, with_delay=True, info=True)
     data = _scaled_data(args, model, info)
     alpha = args.noise_bound if args.noise_bound is not None else (
