@@ -994,6 +994,34 @@ def _swap_round(prob: _Problem, layout, alpha, weights, rates, *, min_rate, max_
     return layout, alpha, cost
 
 
+def _prune_round(prob: _Problem, sub: _Problem, layout, alpha, weights, criterion: str, *, min_rate,
+                 max_iter: int = 10):
+    """Backward step after the forward (stage-wise) search: per input, drop the real pole or pair whose absence
+    raises the cost least, refine all poles on *sub* and keep the smaller model when the information criterion
+    says so.  The greedy path adds a pole to one input while another input's poles are still unresolved and never
+    removes it; the drop corrects that.  When *sub* is a leading part of *prob* the decision is made on all the
+    data (cost of both models at their *sub*-refined poles), because a pole the leading part cannot resolve may
+    be needed on the whole record.  Returns ``(layout, alpha, n_iter, dropped)``."""
+    def crit(pb, lay, al):
+        r, _, _, _ = _vp_residual(pb, lay, al, weights, jacobian=False)
+        return _criterion_value(pb, dict(layout=lay, cost=float(r @ r)), weights, criterion)
+
+    judge = prob
+    best = crit(judge, layout, alpha)
+    n_iter, dropped = 0, []
+    for j in range(len(layout)):
+        if sum(layout[j]) < 2:
+            continue
+        lay, al = _drop_pole(sub, layout, alpha, weights, j)
+        al, _, _, info = _refine_poles(sub, lay, al, weights, max_iter=max_iter, tol=1e-6, min_rate=min_rate)
+        n_iter += int(info["n_iter"])
+        c = crit(judge, lay, al)
+        if c < best:
+            layout, alpha, best = lay, al, c
+            dropped.append(j)
+    return layout, alpha, n_iter, dropped
+
+
 def _n_model_params(prob: _Problem, layout) -> int:
     """Real parameters of the model: coefficients (n_outputs x total basis size) plus one per pole."""
     n_b = sum(sum(k) for k in layout)
@@ -1223,7 +1251,7 @@ def estimate_obf(data, *, poles=None, n_poles=None, n_repeat: int = 1, delays=No
         Default 5000: on the benchmark recipe at N = 20000 (``scripts/bench/estimation.py``) 4000 leading
         samples sometimes under-model an input or stop in a local minimum (relH2 0.0053 and 0.0061 on 2 of 9
         seeds), 5000 did not on 21 seeds (median relH2 over seeds 20000-20008: 0.0032 -> 0.0030; over 21 seeds
-        0.0027 -> 0.0026), for about 15 % more time.
+        0.0027 -> 0.0026; both before the backward step of the Notes), for about 15 % more search time.
 
     Returns
     -------
@@ -1242,7 +1270,13 @@ def estimate_obf(data, *, poles=None, n_poles=None, n_repeat: int = 1, delays=No
     because appending a pole to a Takenaka-Malmquist cascade keeps the existing functions), and after each
     addition refines all poles by Levenberg-Marquardt on the variable-projection cost (Golub and Pereyra 1973;
     Kaufman's Jacobian).  Real poles of an input are grouped in pairs that may become complex.  The stage with the
-    best criterion is refined to convergence.  The search refuses poles slower than *max_time_constant*.
+    best criterion is kept; then a backward step (not for ``"foe"`` or fixed *n_poles*) drops, per input, the pole
+    or pair whose absence raises the cost least, refines, and keeps the smaller model when the criterion on all
+    the data prefers it (the forward path may give an input a spare pole while another input's poles are still
+    unresolved).  The result is refined to convergence.  The search refuses poles slower than
+    *max_time_constant*.  On the benchmark recipe (``scripts/bench/estimation.py --seeds 9``) the backward step
+    took the median relH2 at N = 20000 from 0.0030 to 0.0025 (21 seeds: 0.0026 to 0.0025, no seed above
+    0.0037) and at N = 2000 from 0.0091 to 0.0089.
 
     The covariance of the coefficients is ``sigma_i^2 (R^T R)^{-1}`` from the QR factor of the regressors
     (applied by triangular solves), conditional on the poles and assuming white output noise.
@@ -1316,10 +1350,15 @@ def estimate_obf(data, *, poles=None, n_poles=None, n_repeat: int = 1, delays=No
         layout = st["layout"]
         alpha0 = st["alpha"]
         n_sub_iter = 0
+        pruned = []
+        if fixed_orders is None and criterion != "foe":
+            layout, alpha0, n_prune_iter, pruned = _prune_round(prob, sub, layout, alpha0, weights, criterion,
+                                                                min_rate=min_rate)
+            n_sub_iter += n_prune_iter
         if sub is not prob:   # converge on the cheap leading part first, then polish on all the data
             alpha0, _, _, info0 = _refine_poles(sub, layout, alpha0, weights, max_iter=max_iter, tol=1e-8,
                                                 min_rate=min_rate)
-            n_sub_iter = int(info0["n_iter"])
+            n_sub_iter += int(info0["n_iter"])
         alpha, fit, secs, info = _refine_poles(prob, layout, alpha0, weights, max_iter=max_iter,
                                                tol=1e-7, min_rate=min_rate)
         n_iter_total = int(info["n_iter"] + n_sub_iter + sum(s["n_iter"] for s in stages))
@@ -1330,7 +1369,7 @@ def estimate_obf(data, *, poles=None, n_poles=None, n_repeat: int = 1, delays=No
             stages=[dict(orders=[sum(k) for k in s["layout"]], cost=s["cost"], criterion=c, n_iter=s["n_iter"],
                          **({"search_excess_dof": s["search_excess"]} if "search_excess" in s else {}))
                     for s, c in zip(stages, crits)],
-            picked=pick, n_iter=n_iter_total, search_samples=int(sub.keep.sum()),
+            picked=pick, pruned_inputs=pruned, n_iter=n_iter_total, search_samples=int(sub.keep.sum()),
             final_iterations=int(info["n_iter"]), status=info["status"], criterion=criterion)
     else:
         poles_in = _parse_poles(poles, n_u, dt, domain)
@@ -1498,7 +1537,7 @@ class OBFResult:
         ``100 (1 - |y - y_hat| / |y - mean y|)`` on the estimation data (MATLAB's NRMSE fit).
     search : dict
         Automatic poles: the stages of the pole search (orders, cost, criterion, iterations), the stage picked,
-        the total number of Levenberg-Marquardt iterations and the final status.  Empty for fixed poles.
+        the inputs that lost a pole in the backward step (``pruned_inputs``), the total number of Levenberg-Marquardt iterations and the final status.  Empty for fixed poles.
     """
 
     model: control.StateSpace
