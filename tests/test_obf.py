@@ -149,6 +149,36 @@ def test_auto_poles_recover_low_order_plant():
     assert res.search["n_iter"] > 0 and res.search["status"].startswith("converged")
 
 
+
+def test_backward_step_drops_a_spare_pole_only():
+    """The backward step after the forward search: given the true poles plus a spare real pole on input 1, it
+    removes the spare pole (AIC), keeps every true pole, and the criterion on the data decreases."""
+    from sysid import _obf
+
+    G, P1, P2 = _plant_2x2()
+    u = _rng(5).standard_normal((3000, 2))
+    y = sysid._lti.simulate(control.ss(G), u)
+    y = y + 0.05 * y.std(axis=0) * _rng(6).standard_normal(y.shape)
+    prob, _, _ = _obf._prepare([sysid.IOData(y=y, u=u, dt=1.0)], None, "auto")
+    w = _obf._initial_weights(prob)
+    groups = [_obf._groups_from_poles(np.concatenate([P1, [0.3]])), _obf._groups_from_poles(P2)]
+    layout = [g[0] for g in groups]
+    alpha = np.concatenate([g[1] for g in groups])
+
+    def aic(lay, al):
+        r, _, _, _ = _obf._vp_residual(prob, lay, al, w, jacobian=False)
+        return _obf._criterion_value(prob, dict(layout=lay, cost=float(r @ r)), w, "aic")
+
+    lay2, al2, n_iter, dropped = _obf._prune_round(prob, prob, layout, alpha, w, "aic", min_rate=1e-3)
+    assert dropped == [0]
+    assert [sum(k) for k in lay2] == [2, 3]
+    p0 = _obf._poles_from_groups(lay2[0], al2[:2])
+    p1 = _obf._poles_from_groups(lay2[1], al2[2:])
+    assert np.allclose(np.sort_complex(p0), np.sort_complex(P1), atol=0.02)
+    assert np.allclose(np.sort_complex(p1), np.sort_complex(P2), atol=0.02)
+    assert aic(lay2, al2) < aic(layout, alpha)
+
+
 def test_to_continuous_inverts_zoh():
     Gc = control.tf([0.002, 1e-5], [1, 0.03, 2e-4])          # poles -0.01, -0.02
     dt = 10.0
