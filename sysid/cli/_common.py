@@ -74,3 +74,23 @@ def save_figure(fig, path, *, force: bool = True) -> Path:
         fig.savefig(tmp, dpi=120, bbox_inches="tight", format=Path(path).suffix.lstrip(".") or "png")
     plt.close(fig)
     return Path(path)
+
+
+def refuse_existing(*paths, force: bool) -> None:
+    """Before any work: refuse outputs that exist unless *force* (None entries are options not given)."""
+    if force:
+        return
+    for path in paths:
+        if path and Path(path).exists():
+            raise FileExistsError(f"output {str(path)!r} exists; pass --force to overwrite it")
+
+
+def parse_delays(text: str | None):
+    """``--delays 3`` -> 3, ``--delays 3,0`` -> [3, 0] (samples); None stays None."""
+    if text is None:
+        return None
+    try:
+        delays = [int(v) for v in text.split(",")]
+    except ValueError:
+        raise ValueError(f"--delays must be integers (samples), got {text!r}") from None
+    return delays[0] if len(delays) == 1 else delays

@@ -8,9 +8,9 @@ outputs in the style of the paper's Fig. 4.
 """
 from __future__ import annotations
 
-from pathlib import Path
 
-from ._common import add_data_args, add_output_args, load_data, save_figure, write_json_output
+from ._common import (add_data_args, add_output_args, load_data, parse_delays, refuse_existing, save_figure,
+                      write_json_output)
 
 __all__ = ["register"]
 
@@ -50,16 +50,8 @@ def run(args) -> int:
     from .._modelio import save_model
 
     order = _order(args.order)
-    delays = None
-    if args.delays is not None:
-        try:
-            delays = [int(v) for v in args.delays.split(",")]
-        except ValueError:
-            raise ValueError(f"--delays must be integers (samples), got {args.delays!r}") from None
-        delays = delays[0] if len(delays) == 1 else delays
-    for path in [args.output] + [x for x in (args.plot, args.json) if x]:
-        if Path(path).exists() and not args.force:
-            raise FileExistsError(f"output {path!r} exists; pass --force to overwrite it")
+    delays = parse_delays(args.delays)
+    refuse_existing(args.output, args.plot, args.json, force=args.force)
     data = load_data(args)
     if args.detrend == "means":
         from .._preprocess import remove_means

@@ -7,9 +7,8 @@ criteria against the order, ``--json`` writes the table, ``-o`` saves the best m
 """
 from __future__ import annotations
 
-from pathlib import Path
 
-from ._common import add_data_args, load_data, save_figure, write_json_output
+from ._common import add_data_args, load_data, parse_delays, refuse_existing, save_figure, write_json_output
 
 __all__ = ["register"]
 
@@ -51,16 +50,8 @@ def run(args) -> int:
     from .._order import select_order
 
     orders = _orders(args.orders)
-    for path in [x for x in (args.output, args.plot, args.json) if x]:
-        if Path(path).exists() and not args.force:
-            raise FileExistsError(f"output {path!r} exists; pass --force to overwrite it")
-    delays = None
-    if args.delays is not None:
-        try:
-            delays = [int(v) for v in args.delays.split(",")]
-        except ValueError:
-            raise ValueError(f"--delays must be integers (samples), got {args.delays!r}") from None
-        delays = delays[0] if len(delays) == 1 else delays
+    refuse_existing(args.output, args.plot, args.json, force=args.force)
+    delays = parse_delays(args.delays)
     data = load_data(args)
     val = None
     if args.validation:

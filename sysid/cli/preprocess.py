@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._common import add_data_args, add_output_args, load_data, write_json_output
+from ._common import add_data_args, add_output_args, load_data, refuse_existing, write_json_output
 
 
 def _floats(text, what):
@@ -41,12 +41,8 @@ def register(sub) -> None:
 def run(args) -> int:
     from .. import _preprocess as pp
     from .._io import write_csv
-    from pathlib import Path
 
-    if not args.force:
-        for target in [args.output] + ([args.history] if args.history else []):
-            if Path(target).exists():
-                raise FileExistsError(f"output {target!r} exists; pass --force to overwrite it")
+    refuse_existing(args.output, args.history, force=args.force)
     data = load_data(args)
     if args.shift and args.estimate_delays:
         raise ValueError("give --shift or --estimate-delays, not both")

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._common import add_data_args, add_output_args, save_figure, split_names
+from ._common import add_data_args, add_output_args, refuse_existing, save_figure, split_names
 
 
 def register(sub) -> None:
@@ -101,11 +101,7 @@ def run(args):
             raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {val}")
     if not (0 < args.omega_min < args.omega_max):
         raise ValueError(f"need 0 < --omega-min < --omega-max, got {args.omega_min} and {args.omega_max}")
-    from pathlib import Path
-
-    for out in (args.output, args.mat, args.csv, args.plot):   # refuse before the work, not after it
-        if out and Path(out).exists() and not args.force:
-            raise FileExistsError(f"output {out!r} exists; pass --force to overwrite it")
+    refuse_existing(args.output, args.mat, args.csv, args.plot, force=args.force)  # before the work
     model, info = sysid.load_model(args.model, scaled=True, info=True)
     replays_shift = any(h.get("step") == "shift" for h in info.get("history") or [])
     if is_discrete(model) and not replays_shift and np.any(np.asarray(info.get("io_delay") or 0) != 0):
