@@ -8,7 +8,7 @@ from pathlib import Path
 from .._util import atomic_path, atomic_write
 
 __all__ = ["add_data_args", "load_data", "add_output_args", "write_text_output", "write_json_output",
-           "save_figure", "split_names"]
+           "save_figure", "split_names", "refuse_existing", "parse_delays", "parse_floats"]
 
 
 def split_names(text: str | None) -> list[str] | None:
@@ -94,3 +94,11 @@ def parse_delays(text: str | None):
     except ValueError:
         raise ValueError(f"--delays must be integers (samples), got {text!r}") from None
     return delays[0] if len(delays) == 1 else delays
+
+
+def parse_floats(text: str, what: str) -> list[float]:
+    """``"1,2.5"`` -> ``[1.0, 2.5]``; the error names the option *what*."""
+    try:
+        return [float(v) for v in text.split(",")]
+    except ValueError:
+        raise ValueError(f"{what} must be comma-separated numbers, got {text!r}") from None

@@ -7,14 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._common import add_data_args, add_output_args, load_data, refuse_existing, write_json_output
-
-
-def _floats(text, what):
-    try:
-        return [float(s) for s in text.split(",")]
-    except ValueError:
-        raise ValueError(f"{what} must be comma-separated numbers, got {text!r}") from None
+from ._common import (add_data_args, add_output_args, load_data, parse_floats, refuse_existing,
+                      write_json_output)
 
 
 def register(sub) -> None:
@@ -51,14 +45,14 @@ def run(args) -> int:
         print(est.summary())
         data = pp.shift(data, est.delays)
     elif args.shift:
-        vals = _floats(args.shift, "--shift")
+        vals = parse_floats(args.shift, "--shift")
         d = vals[0] if len(vals) == 1 else np.reshape(vals, (data.n_outputs, data.n_inputs))
         data = pp.shift(data, d)
     if args.detrend != "none":
         data = pp.detrend(data, kind=args.detrend)
     if args.output_scale or args.input_scale:
-        L = _floats(args.output_scale, "--output-scale") if args.output_scale else None
-        R = _floats(args.input_scale, "--input-scale") if args.input_scale else None
+        L = parse_floats(args.output_scale, "--output-scale") if args.output_scale else None
+        R = parse_floats(args.input_scale, "--input-scale") if args.input_scale else None
         data = pp.scale(data, output_scale=L, input_scale=R)
     if args.highpass == "paper" or args.highpass_pole is not None:
         kw = {}

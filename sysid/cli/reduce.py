@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._common import add_output_args, save_figure
+from ._common import add_output_args, parse_floats, save_figure
 
 
 def _ints(text: str, what: str, shape) -> object:
@@ -30,13 +30,6 @@ def _ints(text: str, what: str, shape) -> object:
         raise ValueError(f"{what} needs 1 or {shape[0] * shape[1]} integers (n_outputs*n_inputs, row by row), got "
                          f"{len(vals)}")
     return np.reshape(vals, shape)
-
-
-def _floats(text: str, what: str) -> list[float]:
-    try:
-        return [float(s) for s in text.split(",")]
-    except ValueError:
-        raise ValueError(f"{what} must be comma-separated numbers, got {text!r}") from None
 
 
 def register(sub) -> None:
@@ -90,7 +83,7 @@ def run(args) -> int:
         if args.n_omega < 2:
             raise ValueError(f"--n-omega must be >= 2, got {args.n_omega}")
         omega = np.geomspace(args.omega_min, args.omega_max, args.n_omega)
-    fixed = None if args.fixed_zeros is None else _floats(args.fixed_zeros, "--fixed-zeros")
+    fixed = None if args.fixed_zeros is None else parse_floats(args.fixed_zeros, "--fixed-zeros")
     res = reduce_model(model, orders, weight=None if args.weight == "none" else "paper", omega=omega,
                        d2c=args.d2c, num_orders=num_orders, common_denominator=args.common_denominator,
                        fixed_zeros=fixed, max_order=args.max_order, tol=args.tol)
