@@ -497,10 +497,11 @@ def _rebuild(y, u, dt, kw):
     return IOData(y, u, dt, **kw)
 
 
-def as_experiments(data, *, name: str = "data") -> list[IOData]:
+def as_experiments(data, *, name: str = "data", like: IOData | None = None) -> list[IOData]:
     """Normalise one :class:`IOData` or a list of them to a list of experiments with equal channels and ``dt``.
 
-    Segments of a log with gaps become separate experiments.
+    Segments of a log with gaps become separate experiments.  With *like* (e.g. the estimation data when *data* are
+    validation data) every experiment must also have the channels and ``dt`` of *like*.
     """
     if isinstance(data, IOData):
         items = [data]
@@ -514,12 +515,12 @@ def as_experiments(data, *, name: str = "data") -> list[IOData]:
     for k, d in enumerate(items):
         if not isinstance(d, IOData):
             raise TypeError(f"{name}[{k}] must be an IOData, got {type(d).__name__}")
-        ref = items[0]
+        ref, where = (items[0], f"{name}[0]") if like is None else (like, "the estimation data")
         if d.inputs != ref.inputs or d.outputs != ref.outputs:
             raise ValueError(f"{name}[{k}] has channels {d.inputs} -> {d.outputs}, expected {ref.inputs} -> "
-                             f"{ref.outputs} as in {name}[0]")
+                             f"{ref.outputs} as in {where}")
         if abs(d.dt - ref.dt) > 1e-9 * ref.dt:
-            raise ValueError(f"{name}[{k}] has dt = {d.dt} s, expected {ref.dt} s as in {name}[0]")
+            raise ValueError(f"{name}[{k}] has dt = {d.dt} s, expected {ref.dt} s as in {where}")
         out.extend(d.split_segments() if len(d.segments) > 1 else [d])
     return out
 

@@ -205,13 +205,7 @@ def select_order(data, orders=range(1, 11), *, criterion: str = "foe", validatio
     ref = exps[0]
     val = None
     if validation is not None:
-        val = as_experiments(validation, name="validation")
-        v0 = val[0]
-        if v0.inputs != ref.inputs or v0.outputs != ref.outputs:
-            raise ValueError(f"validation data have channels {v0.inputs} -> {v0.outputs}, the estimation data "
-                             f"{ref.inputs} -> {ref.outputs}")
-        if abs(v0.dt - ref.dt) > 1e-9 * ref.dt:
-            raise ValueError(f"validation data have dt = {v0.dt} s, the estimation data dt = {ref.dt} s")
+        val = as_experiments(validation, name="validation", like=ref)
     if criterion == "validation" and val is None:
         raise ValueError("criterion='validation' needs validation data")
     prob, D, tinfo = _prepare(exps, delays, transient)
