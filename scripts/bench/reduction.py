@@ -26,7 +26,6 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np  # noqa: E402
 import control  # noqa: E402
-import scipy.signal  # noqa: E402
 
 
 def padded_plant(delta: float = 1e-5) -> control.TransferFunction:
@@ -44,20 +43,11 @@ def padded_plant(delta: float = 1e-5) -> control.TransferFunction:
 
 
 def zoh_plant(dt: float = 60.0) -> control.StateSpace:
-    import scipy.linalg
+    """Eq. (19) sampled with a zero-order hold (exact block realisation, 12 states)."""
     from sysid import paper
+    from sysid._lti import as_statespace
 
-    As, Bs, Cs = [], [], []
-    for (i, j), (k, z, facs) in paper.EQ19.items():
-        p = np.concatenate([np.roots(f) for f in facs])
-        A, B, C, D = scipy.signal.zpk2ss(z, p, k)
-        Ad, Bd, Cd, _, _ = scipy.signal.cont2discrete((A, B, C, D), dt, method="zoh")
-        Bf = np.zeros((Ad.shape[0], 2))
-        Bf[:, j] = Bd[:, 0]
-        Cf = np.zeros((2, Ad.shape[0]))
-        Cf[i] = Cd[0]
-        As.append(Ad), Bs.append(Bf), Cs.append(Cf)
-    return control.ss(scipy.linalg.block_diag(*As), np.vstack(Bs), np.hstack(Cs), np.zeros((2, 2)), dt)
+    return control.sample_system(as_statespace(paper.plant()), dt, method="zoh")
 
 
 def timed(fn, repeat: int):
