@@ -254,17 +254,14 @@ def _parse_time(table: _Table, name, dayfirst) -> tuple[np.ndarray, pd.Timestamp
     return t, start, "timestamps (day-first)" if dayfirst else "timestamps"
 
 
-def _grid(t: np.ndarray, dt: float, jitter_tol: float, max_gap: float, table: _Table, tname: str):
+def _grid(t: np.ndarray, dt: float, jitter_tol: float, max_gap: float):
     """Assign each sample to a slot of a regular grid; return per-sample slot index and segment starts.
 
     Steps within (1 +- jitter_tol) dt advance one slot; steps close to m*dt (m >= 2) leave m-1 missing samples;
-    steps longer than max_gap start a new segment; anything else is irregular sampling.
+    steps longer than max_gap start a new segment; anything else is irregular sampling.  The caller has already
+    rejected duplicate and decreasing timestamps.
     """
     steps = np.diff(t)
-    for k in np.flatnonzero(steps <= 0):
-        what = "duplicate" if steps[k] == 0 else "decreasing"
-        raise DataError(f"{table.path}: lines {table.lines[k]}-{table.lines[k + 1]}: {what} timestamps in column "
-                        f"{tname!r} (step {steps[k]:g} s)")
     slots = np.zeros(len(t), dtype=np.int64)
     seg_starts = [0]
     missing = []
@@ -417,7 +414,7 @@ def read_csv(path, inputs=None, outputs=None, time=None, dt=None, *, delimiter=N
                         gaps=[(float(t[c - 1]), float(t[c])) for c in cuts[1:-1]])
             segments = segs
         else:
-            slots, seg_starts, missing, irregular = _grid(t, med, jitter_tol, gap, table, table.names[t_idx])
+            slots, seg_starts, missing, irregular = _grid(t, med, jitter_tol, gap)
             if irregular:
                 k = irregular[0]
                 raise DataError(f"{path}: irregular sampling: {len(irregular)} step(s) are not a whole number of "

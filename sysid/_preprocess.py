@@ -232,7 +232,7 @@ def estimate_delays(data: IOData, *, max_delay: int | None = None, n_lags: int |
             raise DataError(f"input {data.inputs[j]!r} is constant: it does not excite the plant, so no delay can be "
                             "estimated")
     if method == "arx":
-        p = ny * 0 + na + nu * n_lags
+        p = na + nu * n_lags
         if n_tot - n_lags < 2 * p:
             raise DataError(f"estimate_delays needs more samples: {n_tot} for {p} ARX parameters per output")
         for i in range(ny):
