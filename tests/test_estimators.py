@@ -269,3 +269,59 @@ def test_shared_basis_refinement_gradient_and_convergence():
     sel = sysid.select_order(d, orders=[3, 4, 5], structure="shared", refine=True, delays=None, feedthrough=False)
     t = sel.table
     assert bool(t["refined"].any()) and sel.best_order >= 4 and _rel(sel.model, G) < 0.01
+
+
+# ---------------------------------------------------------------------------------------------- per-output feedthrough
+def _feed_plant():
+    """SIMO plant with a direct term on output ``a`` only; 800 samples, 5 % output noise."""
+    G = control.ss([[0.9, 0.0], [0.0, 0.6]], [[1.0], [0.5]], [[1.0, 0.3], [0.2, 1.0]], [[0.7], [0.0]], 1.0)
+    rng = np.random.default_rng(3)
+    u = rng.standard_normal((800, 1))
+    y = sysid._lti.simulate(G, u)
+    y = y + 0.05 * y.std(axis=0) * rng.standard_normal(y.shape)
+    return sysid.IOData(y=y, u=u, dt=1.0, outputs=["a", "b"])
+
+
+def test_feedthrough_per_output_obf_rows_match_separate_fits():
+    d = _feed_plant()
+    r = sysid.estimate_obf(d, poles=[[0.9, 0.6]], feedthrough=["a"], regularization="none")
+    r1 = sysid.estimate_obf(d, poles=[[0.9, 0.6]], feedthrough=True, regularization="none")
+    r0 = sysid.estimate_obf(d, poles=[[0.9, 0.6]], feedthrough=False, regularization="none")
+    # each output's least squares is its own: row a is the fit with D, row b the fit without
+    np.testing.assert_allclose(r.params[0], r1.params[0], rtol=1e-10)
+    np.testing.assert_allclose(r.feedthrough_params[0], r1.feedthrough_params[0], rtol=1e-10)
+    np.testing.assert_allclose(r.params[1], r0.params[1], rtol=1e-10)
+    np.testing.assert_allclose(r.cov_params[1][:2, :2], r0.cov_params[1], rtol=1e-10)
+    assert r.feedthrough_params[1, 0] == 0.0 and np.all(r.cov_params[1][2] == 0.0)
+    assert r.feedthrough_outputs.tolist() == [True, False]
+    assert abs(r.feedthrough_params[0, 0] - 0.7) < 0.05
+    assert "direct feedthrough on a" in r.summary()
+    # the same given as one bool per output, and with the automatic poles
+    rb = sysid.estimate_obf(d, poles=[[0.9, 0.6]], feedthrough=[True, False], regularization="none")
+    np.testing.assert_allclose(rb.feedthrough_params, r.feedthrough_params)
+    ra = sysid.estimate_obf(d, n_poles=2, feedthrough=["a"])
+    assert ra.feedthrough_params[1, 0] == 0.0 and abs(ra.feedthrough_params[0, 0] - 0.7) < 0.05
+    assert np.all(ra.fit_percent > 90)
+
+
+def test_feedthrough_per_output_subspace_and_selection():
+    d = _feed_plant()
+    rs = sysid.estimate_subspace(d, 2, feedthrough=["a"])
+    D = np.asarray(rs.model.D)
+    assert D[1, 0] == 0.0 and abs(D[0, 0] - 0.7) < 0.05
+    assert rs.feedthrough == ["a"] and "direct feedthrough on a" in rs.summary()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", sysid.OrderWarning)
+        sel = sysid.select_order(d, orders=range(1, 4), feedthrough=["a"])
+    assert set(sel.table["feedthrough"]) == {("a",)}
+    assert np.asarray(sel.model.D)[1, 0] == 0.0
+
+
+@pytest.mark.parametrize("bad, match", [(["c"], "must name outputs among 'a', 'b'"),
+                                        ([True], "one bool per output"), (3.0, "must be True, False")])
+def test_feedthrough_per_output_bad(bad, match):
+    d = _feed_plant()
+    with pytest.raises((ValueError, TypeError), match=match):
+        sysid.estimate_obf(d, n_poles=1, feedthrough=bad)
+    with pytest.raises((ValueError, TypeError), match=match):
+        sysid.estimate_subspace(d, 1, feedthrough=bad)

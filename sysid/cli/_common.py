@@ -125,10 +125,14 @@ def parse_orders(text: str) -> list[int]:
 
 
 def parse_feedthrough(text: str):
+    """``auto``, ``yes``, ``no``, or a comma-separated list of the outputs with direct terms."""
     t = text.strip().lower()
-    if t not in ("auto", "yes", "no"):
-        raise ValueError(f"--feedthrough must be 'auto', 'yes' or 'no', got {text!r}")
-    return "auto" if t == "auto" else t == "yes"
+    if t in ("auto", "yes", "no"):
+        return "auto" if t == "auto" else t == "yes"
+    names = [v.strip() for v in text.split(",") if v.strip()]
+    if not names:
+        raise ValueError(f"--feedthrough must be 'auto', 'yes', 'no' or a list of output names, got {text!r}")
+    return names
 
 
 def load_validation(args, data_raw, data):
@@ -154,7 +158,9 @@ def add_structure_args(p: argparse.ArgumentParser, *, default_criterion: str = "
     p.add_argument("--delays", default="auto",
                    help="dead times in samples: 'auto' (default: without and with estimated ones), 'none', one "
                         "value, one per input (d1,d2,...), or an outputs x inputs matrix (d11,d12;d21,d22)")
-    p.add_argument("--feedthrough", default="auto", help="direct feedthrough: auto (default: both tried), yes, no")
+    p.add_argument("--feedthrough", default="auto",
+                   help="direct feedthrough: auto (default: both tried), yes, no, or the outputs that have it "
+                        "('y1,y3')")
     p.add_argument("--regularization", default="tc", choices=["tc", "none"],
                    help="GOBF coefficients: regularised (default) or plain least squares")
     p.add_argument("--detrend", choices=["means", "none"], default="means",

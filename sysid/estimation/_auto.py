@@ -19,7 +19,7 @@ import numpy as np
 
 from .._data import IOData
 from ._holdout import holdout_fit, simulation_fit
-from ._lsq import _prepare
+from ._lsq import _prepare, feedthrough_label, feedthrough_rows
 from ._obf import _final_fit
 from ._poles import _groups_from_poles, _poles_from_groups
 from ._search import _initial_weights
@@ -71,7 +71,7 @@ def per_input_candidates(est, hold, order_list, D, feedthrough_opts, *, n_repeat
     poles_at, _, _ = scan(prob, order_list, weights, min_rate)
     out = []
     for fd in feedthrough_opts:
-        prob_fd = prob if not fd else _prepare(est, D, transient, True)[0]
+        prob_fd = prob if not np.any(fd) else _prepare(est, D, transient, fd)[0]
         for n in order_list:
             res = _final_fit(est, prob_fd, per_input_spec(poles_at[n], n_repeat), D, tinfo, weights, {}, True,
                              regularization, n_repeat=n_repeat, poles_one=poles_at[n])
@@ -133,7 +133,9 @@ def _scored(structure, order, fd, D, horizon, res, hold):
         fit, loss = holdout_fit(res.model, hold[1])
     else:
         fit, loss = simulation_fit(res.model, hold[1], x0=hold[2])
-    return Candidate(structure=structure, order=int(order), feedthrough=bool(fd), delays=np.array(D),
+    label = feedthrough_label(feedthrough_rows(fd, res.outputs), res.outputs)
+    return Candidate(structure=structure, order=int(order), feedthrough=label if isinstance(label, bool)
+                     else tuple(label), delays=np.array(D),
                      horizon=horizon, result=res, fit=fit, loss=loss)
 
 

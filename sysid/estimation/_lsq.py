@@ -35,12 +35,18 @@ class _Problem:
     keep: np.ndarray    # boolean (N_tot,) rows in the cost (False: discarded transient)
     feed: bool = False  # direct feedthrough: one column per input (delayed like its basis) after the basis columns
     out_groups: list = field(default_factory=list)   # list of (output indices, delay row)
+    feed_rows: np.ndarray | None = None   # (n_y,) bool: outputs with direct terms (None: all when feed, else none)
 
     def __post_init__(self):
+        n_y = self.Y.shape[1]
+        self.feed_rows = np.full(n_y, bool(self.feed)) if self.feed_rows is None else np.asarray(self.feed_rows, bool)
+        self.feed = bool(np.any(self.feed_rows))
         rows = {}
         for i, row in enumerate(map(tuple, self.delays)):
-            rows.setdefault(row, []).append(i)
-        self.out_groups = [(idx, np.array(row, int)) for row, idx in rows.items()]
+            rows.setdefault((row, bool(self.feed_rows[i])), []).append(i)
+        # outputs sharing a design: the same dead times and the same direct terms
+        self.out_groups = [(idx, np.array(row, int)) for (row, _), idx in rows.items()]
+        self.group_feed = [f for (_, f) in rows]
         self.bounds = np.cumsum([0] + [len(u) for u in self.us])
         # row selector of the cost: a slice (a view, no copies) when every row counts
         self.sel = slice(None) if bool(np.all(self.keep)) else np.flatnonzero(self.keep)
@@ -63,19 +69,28 @@ class _Problem:
         """Columns after the basis: feedthrough, then nuisance."""
         return self.n_feed + self.nuisance.shape[1]
 
+    def group_columns(self, g: int, n_basis: int) -> np.ndarray:
+        """Positions of output group *g*'s design columns in the full layout ``[basis | feedthrough | nuisance]``
+        (a group without direct terms has no feedthrough columns)."""
+        full = np.arange(n_basis + self.n_extra())
+        if self.group_feed[g] or not self.feed:
+            return full
+        return np.r_[full[:n_basis], full[n_basis + self.n_feed:]]
+
 
 def _base_regressors(prob: _Problem, sections_per_input):
     """Per experiment, per input: basis states driven by that input, zero initial state."""
     return [[_channel_regressors(u[:, j], sections_per_input[j]) for j in range(u.shape[1])] for u in prob.us]
 
 
-def _design(prob: _Problem, base, delay_row):
-    """Stacked regressor matrix for outputs sharing *delay_row*, columns input-major, then feedthrough and nuisance
-    columns."""
+def _design(prob: _Problem, base, delay_row, feed: bool | None = None):
+    """Stacked regressor matrix for outputs sharing *delay_row*, columns input-major, then feedthrough (when *feed*;
+    default ``prob.feed``) and nuisance columns."""
+    feed = prob.feed if feed is None else feed
     blocks = []
     for e, per_in in enumerate(base):
         cols = [_shift(X, int(delay_row[j])) for j, X in enumerate(per_in)]
-        if prob.feed:
+        if feed:
             cols += [_shift(prob.us[e][:, [j]], int(delay_row[j])) for j in range(prob.n_inputs)]
         blocks.append(np.hstack(cols))
     Phi = np.vstack(blocks) if len(blocks) > 1 else blocks[0]
@@ -133,8 +148,10 @@ def _ls(prob: _Problem, sections_per_input, *, method: str = "qr", keep_phi: boo
     Rs, Phis = [], []
     keep = prob.sel
     used = "qr"
-    for idx, row in prob.out_groups:
-        Phi = Phi1 if base is None else _design(prob, base, row)
+    nb = ncol - prob.n_extra()
+    for g, (idx, row) in enumerate(prob.out_groups):
+        Phi = Phi1 if base is None else _design(prob, base, row, prob.group_feed[g])
+        cols = prob.group_columns(g, nb)
         Pk = Phi[keep]
         Yk = prob.Ysel[:, idx]
         R = None
@@ -160,7 +177,7 @@ def _ls(prob: _Problem, sections_per_input, *, method: str = "qr", keep_phi: boo
             th = scipy.linalg.solve_triangular(R, c)
             r = np.zeros((len(prob.Y), len(idx)))
             r[keep] = Yk - Q @ c
-        theta[idx] = th.T
+        theta[np.ix_(idx, cols)] = th.T
         resid[:, idx] = r
         Rs.append(R)
         Phis.append(Phi if keep_phi else None)
@@ -181,7 +198,8 @@ def _subproblem(prob: _Problem, n_rows: int) -> _Problem:
     nuis = prob.nuisance[:pos]
     if nuis.shape[1]:
         nuis = nuis[:, np.any(nuis != 0, axis=0)]
-    return _Problem(us, prob.Y[:pos], prob.delays, nuis, prob.keep[:pos], prob.feed)
+    return _Problem(us, prob.Y[:pos], prob.delays, nuis, prob.keep[:pos], prob.feed,
+                    feed_rows=prob.feed_rows)
 
 
 
@@ -285,15 +303,49 @@ def check_inputs(U: np.ndarray, names, *, stacklevel: int = 4) -> None:
                       stacklevel=stacklevel)
 
 
-def _prepare(exps, delays, transient, feedthrough: bool = False):
-    """Check the experiments and arrange the estimation problem (delays, nuisance columns, rows in the cost)."""
+def feedthrough_rows(feedthrough, outputs, name: str = "feedthrough") -> np.ndarray:
+    """The outputs with direct terms as an ``(n_outputs,)`` boolean mask, from ``True``/``False`` (all or none), one
+    bool per output, or the names of the outputs that have them."""
+    n_y = len(outputs)
+    if isinstance(feedthrough, (bool, np.bool_)):
+        return np.full(n_y, bool(feedthrough))
+    if isinstance(feedthrough, str):
+        feedthrough = [feedthrough]
+    try:
+        items = list(feedthrough)
+    except TypeError:
+        raise TypeError(f"{name} must be True, False, one bool per output or a list of output names, got "
+                        f"{describe(feedthrough)}") from None
+    if items and all(isinstance(v, (bool, np.bool_)) for v in items):
+        if len(items) != n_y:
+            raise ValueError(f"{name} must hold one bool per output ({n_y}: {', '.join(map(repr, outputs))}), got "
+                             f"{len(items)}")
+        return np.array(items, bool)
+    unknown = [v for v in items if v not in outputs]
+    if unknown or not all(isinstance(v, str) for v in items):
+        raise ValueError(f"{name} must name outputs among {', '.join(map(repr, outputs))}, got {unknown or items!r}")
+    return np.array([o in items for o in outputs], bool)
+
+
+def feedthrough_label(rows: np.ndarray, outputs):
+    """``True``/``False`` when every output has (or none has) direct terms, else the names of those that do."""
+    rows = np.asarray(rows, bool)
+    if np.all(rows) or not np.any(rows):
+        return bool(rows[0]) if rows.size else False
+    return [o for o, r in zip(outputs, rows) if r]
+
+
+def _prepare(exps, delays, transient, feedthrough=False):
+    """Check the experiments and arrange the estimation problem (delays, nuisance columns, rows in the cost).
+    *feedthrough*: bool, or the ``(n_outputs,)`` mask of :func:`feedthrough_rows`."""
     ref = exps[0]
     n_y, n_u = ref.n_outputs, ref.n_inputs
+    rows = feedthrough_rows(feedthrough, ref.outputs)
     D = _parse_delays(delays, n_y, n_u)
     us = [np.array(e.u, dtype=float) for e in exps]
     Y = np.vstack([np.array(e.y, dtype=float) for e in exps])
     check_inputs(np.vstack(us), ref.inputs)
     nuis, keep, tinfo = _nuisance_columns(exps, transient)
-    return _Problem(us, Y, D, nuis, keep, bool(feedthrough)), D, tinfo
+    return _Problem(us, Y, D, nuis, keep, bool(np.any(rows)), feed_rows=rows), D, tinfo
 
 

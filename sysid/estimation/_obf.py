@@ -43,7 +43,7 @@ from .._data import as_experiments, jsonable
 from .._errors import DataError, IllConditionedWarning
 from .._util import check_bool, check_choice, check_int, check_positive, describe
 from ._basis import _canonical_poles
-from ._lsq import _prepare, _subproblem
+from ._lsq import _prepare, _subproblem, feedthrough_label, feedthrough_rows
 from ._poles import _poles_from_groups
 from ._regularise import REGULARIZATIONS, TCPrior, impulse_length, regularised_fit
 from ._result import EstimationResult, FrequencyResponse, check_level, check_omega, default_omega
@@ -146,8 +146,9 @@ def estimate_obf(data, *, poles=None, n_poles=None, structure: str = "per_input"
         same for every output).  Default 0.  The model contains them (shift-register states).
     domain : {"z", "s"}
         Whether given *poles* are discrete or continuous-time (rad/s).
-    feedthrough : bool
-        Estimate a direct term ``D`` (default ``False``).
+    feedthrough : bool, sequence of bool or sequence of str
+        Estimate direct terms ``D``: ``True`` for every output, ``False`` (default) for none, or per output (one
+        bool per output, or the names of the outputs that have them; the other rows of ``D`` are zero).
     regularization : {"tc", "none"}
         ``"tc"`` (default): the coefficients are the posterior mean under the prior a TC kernel on the impulse
         responses induces on them, with its scale per input and decay per output chosen by marginal likelihood
@@ -220,7 +221,7 @@ def estimate_obf(data, *, poles=None, n_poles=None, structure: str = "per_input"
     check_choice("criterion", criterion, {"bic", "aic", "foe", "fpe"})
     check_choice("structure", structure, set(STRUCTURES))
     check_choice("regularization", regularization, set(REGULARIZATIONS))
-    feedthrough = check_bool("feedthrough", feedthrough)
+    feedthrough = feedthrough_rows(feedthrough, exps[0].outputs)
     n_repeat = check_int("n_repeat", n_repeat, minimum=1)
     max_iter = check_int("max_iter", max_iter, minimum=0)
     search_samples = check_int("search_samples", search_samples, minimum=10)
@@ -265,7 +266,8 @@ def refit_coefficients(res: "OBFResult", exps, spec: dict | None = None) -> "OBF
     """The coefficients of *res* (same poles or basis, or those of *spec*; same feedthrough, delays and
     regularisation) refitted on *exps*."""
     prob, D, tinfo = _prepare(exps, res.delays, "none" if not res.nuisance_params.size else "auto",
-                              res.feedthrough_params is not None)
+                              res.feedthrough_outputs if res.feedthrough_outputs is not None
+                              else res.feedthrough_params is not None)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IllConditionedWarning)
         return _final_fit(exps, prob, res._spec if spec is None else spec, D, tinfo, res.weights, {}, False,
@@ -370,32 +372,38 @@ def _coefficients(prob, spec, regularization):
     sigma2, dof = np.zeros(n_y), np.zeros(n_y)
     resid = np.zeros_like(prob.Y)
     hyper = [None] * n_y
-    prior = None
-    if regularization == "tc":
-        U = np.vstack(prob.us)
-        prior = TCPrior(impulses(spec, n_u, prob.feed, impulse_length(slowest_rate(spec), n_keep)),
-                        1.0 / np.maximum(np.mean(U ** 2, axis=0), 1e-300))
-    for idx, Phi in designs(prob, spec):
+    priors = {}
+    nb = n_basis(spec, n_u)
+    for g, (idx, Phi) in enumerate(designs(prob, spec)):
+        cols = prob.group_columns(g, nb)
+        feed_g = len(cols) == p_model + n_nuis and prob.feed
+        pm = nb + (prob.n_feed if feed_g else 0)         # this group's model columns
+        if regularization == "tc" and feed_g not in priors:
+            U = np.vstack(prob.us)
+            priors[feed_g] = TCPrior(impulses(spec, n_u, feed_g, impulse_length(slowest_rate(spec), n_keep)),
+                                     1.0 / np.maximum(np.mean(U ** 2, axis=0), 1e-300))
+        prior = priors.get(feed_g)
+        mcols = cols[:pm]
         Pk = Phi[keep]
-        _warn_conditioning(Pk[:, :p_model], regularization)
+        _warn_conditioning(Pk[:, :pm], regularization)
         if regularization == "none":
             Q, R = scipy.linalg.qr(Pk, mode="economic", check_finite=False)
-            Rinv_T = scipy.linalg.solve_triangular(R, np.eye(R.shape[0]), trans="T")[:, :p_model]
+            Rinv_T = scipy.linalg.solve_triangular(R, np.eye(R.shape[0]), trans="T")[:, :pm]
         for i in idx:
             y = prob.Ysel[:, i]
             if regularization == "none":
                 c = Q.T @ y
-                theta[i] = scipy.linalg.solve_triangular(R, c)
+                theta[i, cols] = scipy.linalg.solve_triangular(R, c)
                 r = y - Q @ c
                 sigma2[i] = float(r @ r) / max(n_keep - Pk.shape[1], 1)
-                cov[i] = sigma2[i] * (Rinv_T.T @ Rinv_T)
+                cov[i][np.ix_(mcols, mcols)] = sigma2[i] * (Rinv_T.T @ Rinv_T)
                 dof[i] = Pk.shape[1]
             else:
-                post = regularised_fit(Pk[:, :p_model], y, prior, Pk[:, p_model:] if n_nuis else None)
-                theta[i, :p_model], theta[i, p_model:] = post.theta, post.eta
-                r = y - Pk @ theta[i]
+                post = regularised_fit(Pk[:, :pm], y, prior, Pk[:, pm:] if n_nuis else None)
+                theta[i, mcols], theta[i, p_model:] = post.theta, post.eta
+                r = y - Pk @ theta[i, cols]
                 sigma2[i] = float(r @ r) / max(n_keep - post.dof, 1)
-                cov[i] = post.cov * (sigma2[i] / post.sigma2)
+                cov[i][np.ix_(mcols, mcols)] = post.cov * (sigma2[i] / post.sigma2)
                 dof[i] = post.dof
                 hyper[i] = post.hyper
             resid[keep, i] = r
@@ -434,7 +442,8 @@ def _final_fit(exps, prob, spec, D, tinfo, weights, search_info, auto, regulariz
     step = {"step": "estimate_obf", "structure": spec["kind"],
             "poles_real": [np.real(p).tolist() for p in poles_in],
             "poles_imag": [np.imag(p).tolist() for p in poles_in], "n_repeat": n_repeat,
-            "delays_samples": D.tolist(), "feedthrough": bool(prob.feed), "regularization": regularization,
+            "delays_samples": D.tolist(), "feedthrough": feedthrough_label(prob.feed_rows, ref.outputs),
+            "regularization": regularization,
             "automatic_poles": bool(auto), **tinfo, "n_experiments": len(exps), "n_samples": int(keep.sum())}
     if auto and "criterion" in search_info:
         step.update(n_iter=search_info["n_iter"], criterion=search_info["criterion"],
@@ -446,7 +455,8 @@ def _final_fit(exps, prob, spec, D, tinfo, weights, search_info, auto, regulariz
                      output_units=list(ref.output_units), history=ref.history + [jsonable(step)],
                      search=search_info, nuisance_params=theta[:, p_model:].copy(), weights=weights,
                      experiment_bounds=prob.bounds.copy(), structure=spec["kind"], feedthrough_params=feed,
-                     regularization=regularization, dof=dof, hyperparameters=hyper, _spec=spec)
+                     regularization=regularization, dof=dof, hyperparameters=hyper,
+                     feedthrough_outputs=prob.feed_rows.copy(), _spec=spec)
 
 
 # ---------------------------------------------------------------------------------------------- result
@@ -467,7 +477,9 @@ class OBFResult(EstimationResult):
         Basis coefficients per output: ``"per_input"`` input-major (all basis functions of input 0, then input 1,
         ...), ``"shared"`` the output matrix ``C`` of the shared basis.
     feedthrough_params : ndarray (n_outputs, n_inputs) or None
-        Direct terms ``D`` (``None`` without feedthrough).
+        Direct terms ``D`` (``None`` without feedthrough; rows of outputs without direct terms are zero).
+    feedthrough_outputs : ndarray (n_outputs,) of bool
+        Which outputs have direct terms.
     cov_params : ndarray (n_outputs, p, p)
         Covariance of each output's model coefficients ``[params | feedthrough_params]`` (conditional on the
         poles; posterior covariance when regularised).
@@ -504,6 +516,7 @@ class OBFResult(EstimationResult):
     experiment_bounds: np.ndarray
     structure: str = "per_input"
     feedthrough_params: np.ndarray | None = None
+    feedthrough_outputs: np.ndarray | None = None
     regularization: str = "none"
     dof: np.ndarray | None = None
     hyperparameters: list | None = None
@@ -530,6 +543,14 @@ class OBFResult(EstimationResult):
     def n_params(self) -> int:
         """Estimated real coefficients per output (model part: basis and feedthrough; nuisance excluded)."""
         return int(self.params.shape[1] + (0 if self.feedthrough_params is None else self.feedthrough_params.shape[1]))
+
+    def _feed_text(self) -> str:
+        if self.feedthrough_params is None:
+            return ""
+        rows = self.feedthrough_outputs
+        if rows is None or np.all(rows):
+            return "; direct feedthrough"
+        return "; direct feedthrough on " + ", ".join(o for o, r in zip(self.outputs, rows) if r)
 
     @property
     def n_iterations(self) -> int:
@@ -600,7 +621,7 @@ class OBFResult(EstimationResult):
                  else f"poles per input {self.n_poles}, basis repeated {self.n_repeat}x")
         lines = [f"GOBF output-error model: {len(self.inputs)} inputs, {len(self.outputs)} outputs, dt = "
                  f"{self.dt:g} s, {self.n_params} coefficients per output ({shape}; {how}"
-                 + ("; direct feedthrough" if self.feedthrough_params is not None else "") + ")"]
+                 + self._feed_text() + ")"]
         if self.search.get("criterion"):
             lines.append(f"Poles chosen automatically ({self.search['criterion']}): {len(self.search['stages'])} "
                          f"stages, {self.search['n_iter']} Levenberg-Marquardt iterations, final "

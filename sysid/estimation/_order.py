@@ -67,7 +67,7 @@ from .._util import check_choice, check_int, check_positive, describe
 from ._auto import (AUTO_STRUCTURES, Candidate, delay_variants, key, per_input_candidates, refined_candidates,
                     refit, subspace_candidates)
 from ._holdout import holdout_fit, simulation_fit, split_folds, split_holdout
-from ._lsq import _prepare
+from ._lsq import _prepare, feedthrough_rows
 from ._obf import OBFResult, _final_fit, refit_coefficients
 from ._poles import _poles_from_groups
 from ._regularise import REGULARIZATIONS
@@ -309,7 +309,7 @@ def _held_out(est, hold, order_list, structures, D_arg, feedthrough, *, n_repeat
               max_iter, min_rate_arg, refine=False):
     ref = est[0]
     n_y, n_u = ref.n_outputs, ref.n_inputs
-    fd_opts = [False, True] if feedthrough == "auto" else [bool(feedthrough)]
+    fd_opts = [False, True] if isinstance(feedthrough, str) else [feedthrough]
     min_rate = 3.0 / max(e.n_samples for e in est) if min_rate_arg is None else min_rate_arg
 
     def scan(prob, orders, weights, mr):
@@ -354,7 +354,8 @@ def _held_out_table(cands, outputs, chosen):
             n_pole = sum(len(p) for p in res.poles) if c["structure"] == "per_input" else len(res.poles[0])
             d = np.asarray(res.dof, float) + n_pole / n_y
         else:
-            d = np.full(n_y, res.order * (len(res.inputs) + n_y) / n_y + (len(res.inputs) if res.feedthrough else 0))
+            d = (np.full(n_y, res.order * (len(res.inputs) + n_y) / n_y)
+                 + len(res.inputs) * feedthrough_rows(res.feedthrough, res.outputs))
         pen = np.where(d < N, (1 + d / N) / (1 - np.minimum(d, N - 1e-9) / N), np.inf)
         row = dict(structure=c["structure"], refined=bool(c.get("refined", False)), order=c["order"],
                    feedthrough=c["feedthrough"],
@@ -449,8 +450,9 @@ def select_order(data, orders=range(1, 11), *, criterion: str = "holdout", struc
     delays : "auto", None, int or array_like
         Dead times in samples.  ``"auto"`` (default): candidates without dead times and with those
         :func:`sysid.estimate_delays` finds (held-out criteria; the in-sample criteria then use none).
-    feedthrough : "auto" or bool
-        Direct feedthrough: ``"auto"`` (default) tries both (held-out criteria; in-sample criteria: none).
+    feedthrough : "auto", bool, sequence of bool or sequence of str
+        Direct feedthrough: ``"auto"`` (default) tries none and every output (held-out criteria; in-sample
+        criteria: none); otherwise as in :func:`sysid.estimate_obf` (all, none, or per output).
     n_repeat, transient, max_time_constant, regularization
         As in :func:`sysid.estimate_obf`.
     max_iter : int
@@ -489,8 +491,13 @@ def select_order(data, orders=range(1, 11), *, criterion: str = "holdout", struc
     check_choice("structure", structure, set(_STRUCTURES))
     check_choice("x0", x0, {"estimate", "zero"})
     check_choice("regularization", regularization, set(REGULARIZATIONS))
-    if not (feedthrough == "auto" or isinstance(feedthrough, (bool, np.bool_))):
-        raise TypeError(f"feedthrough must be 'auto', True or False, got {describe(feedthrough)}")
+    if isinstance(feedthrough, str) and feedthrough == "auto":
+        feedthrough = "auto"
+    else:
+        try:
+            feedthrough = feedthrough_rows(feedthrough, exps[0].outputs)
+        except (TypeError, ValueError) as exc:
+            raise type(exc)(f"{exc} (or 'auto')") from None
     n_repeat = check_int("n_repeat", n_repeat, minimum=1)
     max_iter = check_int("max_iter", max_iter, minimum=0)
     n_draws = check_int("n_draws", n_draws, minimum=10)
@@ -506,7 +513,7 @@ def select_order(data, orders=range(1, 11), *, criterion: str = "holdout", struc
         if structure not in ("auto", "per_input"):
             raise ValueError(f"criterion={criterion!r} scans per-input GOBF models; structure={structure!r} needs "
                              "criterion='holdout' or 'validation'")
-        if feedthrough is True:
+        if not isinstance(feedthrough, str) and np.any(feedthrough):
             raise ValueError(f"criterion={criterion!r} scans models without feedthrough; use criterion='holdout'")
         table, best, per_out, results = _in_sample(
             exps, order_list, criterion, val, D_arg, n_repeat=n_repeat, transient=transient,

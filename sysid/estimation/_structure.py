@@ -83,12 +83,14 @@ def slowest_rate(spec) -> float:
 # ---------------------------------------------------------------------------------------------- design matrices
 def designs(prob: _Problem, spec) -> list:
     """Per output group: ``(output indices, design)`` with columns ``[basis | feedthrough | nuisance]`` on all
-    rows (experiments stacked)."""
+    rows (experiments stacked; no feedthrough columns for a group without direct terms,
+    :meth:`~sysid.estimation._lsq._Problem.group_columns`)."""
     if spec["kind"] == "per_input":
         secs = [_sections(p) for p in spec["poles"]]
         base = _base_regressors(prob, secs)
-        return [(idx, _design(prob, base, row)) for idx, row in prob.out_groups]
-    (idx, row), = prob.out_groups          # shared states: one dead time per input, the same for every output
+        return [(idx, _design(prob, base, row, f)) for (idx, row), f in zip(prob.out_groups, prob.group_feed)]
+    # shared states: one dead time per input, the same for every output
+    row = prob.out_groups[0][1]
     blocks = []
     for u in prob.us:
         ud = np.column_stack([_shift(u[:, [j]], int(row[j]))[:, 0] for j in range(u.shape[1])])
@@ -99,7 +101,12 @@ def designs(prob: _Problem, spec) -> list:
     Phi = np.vstack(blocks)
     if prob.nuisance.shape[1]:
         Phi = np.hstack([Phi, prob.nuisance])
-    return [(idx, Phi)]
+    nb = n_basis(spec, prob.n_inputs)
+    out = []
+    for g, (idx, _) in enumerate(prob.out_groups):
+        cols = prob.group_columns(g, nb)
+        out.append((idx, Phi if len(cols) == Phi.shape[1] else Phi[:, cols]))
+    return out
 
 
 def impulses(spec, n_u: int, feed: bool, T: int) -> list[np.ndarray]:

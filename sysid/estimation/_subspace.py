@@ -34,8 +34,8 @@ import scipy.linalg
 
 from .._data import as_experiments, jsonable
 from .._errors import DataError
-from .._util import check_bool, check_choice, check_int
-from ._lsq import _parse_delays
+from .._util import check_choice, check_int
+from ._lsq import _parse_delays, feedthrough_label, feedthrough_rows
 from ._result import EstimationResult
 from ._ssfilter import ss_free, ss_states
 
@@ -142,12 +142,20 @@ def _abcd(us, ys, dec: _Decomposition, n: int, feedthrough: bool):
     Th = np.zeros((n + l, nz))
     # state equation with the inputs; output equation with or without them
     Th[:n] = np.linalg.lstsq(Gs, (Gwz[:n] / scale).T, rcond=1e-12)[0].T / scale
-    if feedthrough:
-        Th[n:] = np.linalg.lstsq(Gs, (Gwz[n:] / scale).T, rcond=1e-12)[0].T / scale
-    else:
+    rows = _rows(feedthrough, l)
+    if np.any(rows):
+        r = n + np.flatnonzero(rows)
+        Th[r] = np.linalg.lstsq(Gs, (Gwz[r] / scale).T, rcond=1e-12)[0].T / scale
+    if not np.all(rows):
+        r = n + np.flatnonzero(~rows)
         sx = scale[:n]
-        Th[n:, :n] = np.linalg.lstsq(Gs[:n, :n], (Gwz[n:, :n] / sx).T, rcond=1e-12)[0].T / sx
+        Th[r, :n] = np.linalg.lstsq(Gs[:n, :n], (Gwz[r, :n] / sx).T, rcond=1e-12)[0].T / sx
     return Th[:n, :n], Th[:n, n:], Th[n:, :n], Th[n:, n:]
+
+
+def _rows(feedthrough, n_outputs: int) -> np.ndarray:
+    """Outputs with direct terms: *feedthrough* (a bool or one bool per output) as an ``(n_outputs,)`` mask."""
+    return np.broadcast_to(np.asarray(feedthrough, bool), (n_outputs,)).copy()
 
 
 # ---------------------------------------------------------------------------------------------- output-error B, D
@@ -168,7 +176,9 @@ def oe_input_matrices(A, C, us, ys, *, feedthrough: bool, x0: bool = True):
     ``C_i (qI - A)^-1 e_k u_j``: the state of ``(A^T, C_i^T)`` driven by ``u_j``."""
     n, l, m = A.shape[0], C.shape[0], us[0].shape[1]
     n_e = len(us)
-    p = n * m + (l * m if feedthrough else 0) + (n * n_e if x0 else 0)
+    fr = np.flatnonzero(_rows(feedthrough, l))           # outputs with direct terms
+    nf = len(fr)
+    p = n * m + nf * m + (n * n_e if x0 else 0)
     rows = []
     rhs = []
     for e, (u, y) in enumerate(zip(us, ys)):
@@ -178,17 +188,19 @@ def oe_input_matrices(A, C, us, ys, *, feedthrough: bool, x0: bool = True):
             for j in range(m):
                 Phi[:, i, j * n:(j + 1) * n] = ss_states(A.T, C[i][:, None], u[:, [j]])
         k = n * m
-        if feedthrough:
+        if nf:
             for j in range(m):
-                Phi[:, np.arange(l), k + j * l + np.arange(l)] = u[:, [j]]
-            k += l * m
+                Phi[:, fr, k + j * nf + np.arange(nf)] = u[:, [j]]
+            k += nf * m
         if x0:
             Phi[:, :, k + e * n:k + (e + 1) * n] = ss_free(A, C, N)
         rows.append(Phi.reshape(N * l, p))
         rhs.append(y.reshape(N * l))
     th = np.linalg.lstsq(np.vstack(rows), np.concatenate(rhs), rcond=None)[0]
     B = th[:n * m].reshape(m, n).T
-    D = th[n * m:n * m + l * m].reshape(m, l).T if feedthrough else np.zeros((l, m))
+    D = np.zeros((l, m))
+    if nf:
+        D[fr] = th[n * m:n * m + nf * m].reshape(m, nf).T
     return B, D
 
 
@@ -280,8 +292,9 @@ def estimate_subspace(data, order=None, *, method: str = "cva", horizon: int | N
     horizon : int, optional
         Block rows ``i`` of past and future data.  Default: 20, fewer on short records
         (:func:`default_horizon`), at least ``ceil((max_order + 1) / n_outputs)``.
-    feedthrough : bool
-        Estimate the direct term ``D`` (default ``False``: ``D = 0``).
+    feedthrough : bool, sequence of bool or sequence of str
+        Estimate direct terms ``D``: ``True`` for every output, ``False`` (default: ``D = 0``), or per output (one
+        bool per output, or the names of the outputs that have them; the other rows of ``D`` are zero).
     delays : int or array_like, optional
         Dead time of each input in samples (a scalar, one per input, or an ``(n_outputs, n_inputs)`` array with
         equal rows); the model holds them as shift-register states.
@@ -316,9 +329,9 @@ def estimate_subspace(data, order=None, *, method: str = "cva", horizon: int | N
     exps = as_experiments(data)
     check_choice("method", method, set(_METHODS))
     check_choice("criterion", criterion, {"aic", "svd"})
-    feedthrough = check_bool("feedthrough", feedthrough)
     ref = exps[0]
     n_y, n_u = ref.n_outputs, ref.n_inputs
+    feedthrough = feedthrough_rows(feedthrough, ref.outputs)
     d_in = input_delays(delays, n_y, n_u)
     us, ys, dmax = _delayed_inputs(exps, d_in)
     _check_excited(us, ref.inputs)
@@ -421,7 +434,7 @@ def _order_table(fits, us, ys, feedthrough, dec):
             yh, _ = _simulate_x0(f["A"], f["B"], f["C"], f["D"], u, y)
             err += np.sum((y - yh) ** 2, axis=0)
         V = np.maximum(err / N, 1e-300)
-        d = n * (m + l) + (l * m if feedthrough else 0)
+        d = n * (m + l) + int(np.sum(_rows(feedthrough, l))) * m
         gap = float(logs[n - 1] - logs[n]) if n < len(logs) else 0.0
         rows.append(dict(order=n, singular_value=float(dec.s[n - 1]), svd_gap=gap, n_params=d,
                          loss=float(np.sum(V / np.maximum(np.var(np.vstack(ys), axis=0), 1e-300))),
@@ -451,10 +464,12 @@ def _result(exps, us, ys, dmax, d_in, dec, f, n, method, feedthrough, table, how
         notes.append("the subspace estimate was unstable: its unstable poles were reflected into the unit disc and "
                      "B (and D) re-estimated by output-error least squares")
     step = {"step": "estimate_subspace", "method": method, "order": int(n), "horizon": int(dec.horizon),
-            "feedthrough": bool(feedthrough), "delays_samples": [int(d) for d in d_in], "order_choice": how,
+            "feedthrough": feedthrough_label(_rows(feedthrough, ref.n_outputs), ref.outputs),
+            "delays_samples": [int(d) for d in d_in], "order_choice": how,
             "n_experiments": len(exps), "n_samples": int(measured.shape[0])}
     return SubspaceResult(model=model, order=int(n), method=method, horizon=int(dec.horizon),
-                          singular_values=dec.s.copy(), feedthrough=bool(feedthrough),
+                          singular_values=dec.s.copy(),
+                          feedthrough=feedthrough_label(_rows(feedthrough, ref.n_outputs), ref.outputs),
                           delays=np.tile(np.asarray(d_in, int), (ref.n_outputs, 1)),
                           order_table=table, order_choice=how, fit_percent=fitp, residuals=resid, fitted=fitted,
                           measured=measured, x0=x0s, dt=ref.dt, inputs=list(ref.inputs), outputs=list(ref.outputs),
@@ -472,8 +487,10 @@ class SubspaceResult(EstimationResult):
         Discrete model of the data the fit used (``dt``, named signals; input dead times as shift registers).
     order : int
         Number of states (without the shift registers).
-    method, horizon, feedthrough
+    method, horizon
         As given (or chosen).
+    feedthrough : bool or list of str
+        ``True``/``False`` when every output has (or none has) direct terms, else the names of the outputs that do.
     singular_values : ndarray
         Singular values of the weighted projection (their drop suggests the order).
     delays : ndarray (n_outputs, n_inputs)
@@ -490,7 +507,7 @@ class SubspaceResult(EstimationResult):
     method: str
     horizon: int
     singular_values: np.ndarray
-    feedthrough: bool
+    feedthrough: bool | list
     delays: np.ndarray
     order_table: pd.DataFrame
     order_choice: str
@@ -516,7 +533,7 @@ class SubspaceResult(EstimationResult):
         lines = [f"Subspace state-space model ({self.method.upper()}): {len(self.inputs)} inputs, "
                  f"{len(self.outputs)} outputs, dt = {self.dt:g} s, order {self.order} "
                  f"({self.order_choice}), horizon {self.horizon}, "
-                 + ("with" if self.feedthrough else "no") + " direct feedthrough",
+                 + _feed_text(self.feedthrough),
                  "  singular values: " + ", ".join(f"{v:.4g}" for v in self.singular_values[:max(self.order + 3,
                                                                                                   6)])]
         if np.any(self.delays):
@@ -525,3 +542,8 @@ class SubspaceResult(EstimationResult):
             lines.append(f"  fit {name}: {f:6.2f} % (estimation data, initial state estimated)")
         return "\n".join(lines + self._notes_lines())
 
+
+def _feed_text(feedthrough) -> str:
+    if isinstance(feedthrough, list):
+        return "direct feedthrough on " + ", ".join(feedthrough)
+    return ("with" if feedthrough else "no") + " direct feedthrough"
