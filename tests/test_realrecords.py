@@ -71,3 +71,21 @@ def test_in_sample_criteria_that_over_fit_say_so():
     with pytest.warns(sysid.OverfitWarning, match="simplest model"):
         res = sysid.estimate_obf(est)
     assert res.notes and "over-fits" in res.summary()
+
+
+def test_subspace_pole_starts_lower_the_per_input_cost_on_the_evaporator():
+    """``pole_init="subspace"`` refines the per-input poles also from a CVA model's per-input balanced truncations
+    and keeps the lower cost: on the evaporator's estimation part the order-2 model's loss falls from 0.92 (grid
+    start, a local minimum) to 0.74."""
+    est, _ = _parts("evaporator")
+    loss = {}
+    for init in ("grid", "subspace"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            sel = sysid.select_order(est, orders=[1, 2], structure="per_input", pole_init=init, delays=None,
+                                     feedthrough=False)
+        loss[init] = sel.table.set_index("order")["loss"]
+    assert loss["subspace"][2] < 0.85 * loss["grid"][2]
+    assert loss["subspace"][1] <= loss["grid"][1] * 1.001
+    with pytest.raises(ValueError, match="pole_init"):
+        sysid.select_order(est, pole_init="random")

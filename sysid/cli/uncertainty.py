@@ -104,7 +104,8 @@ def run(args):
     refuse_existing(args.output, args.mat, args.csv, args.plot, force=args.force)  # before the work
     model, info = sysid.load_model(args.model, scaled=True, info=True)
     replays_shift = any(h.get("step") == "shift" for h in info.get("history") or [])
-    if is_discrete(model) and not replays_shift and np.any(np.asarray(info.get("io_delay") or 0) != 0):
+    io_delay = info.get("io_delay")
+    if is_discrete(model) and not replays_shift and io_delay is not None and np.any(np.asarray(io_delay) != 0):
         model, info = sysid.load_model(args.model, scaled=True, with_delay=True, info=True)
     data = _scaled_data(args, model, info)
     alpha = args.noise_bound if args.noise_bound is not None else (

@@ -63,12 +63,14 @@ def _joined(exps):
 
 # ---------------------------------------------------------------------------------------------- candidates
 def per_input_candidates(est, hold, order_list, D, feedthrough_opts, *, n_repeat, transient, regularization,
-                         max_iter, min_rate, scan):
-    """Nested per-input pole scan on *est*; every order fitted (regularised) and scored on *hold*.  Feedthrough
-    variants reuse the poles of the scan."""
+                         max_iter, min_rate, scan, pole_init="grid"):
+    """Nested per-input pole scan on *est* (with ``pole_init="subspace"`` also started from subspace poles); every
+    order fitted (regularised) and scored on *hold*.  Feedthrough variants reuse the poles of the scan."""
     prob, D, tinfo = _prepare(est, D, transient, False)
     weights = _initial_weights(prob)
-    poles_at, _, _ = scan(prob, order_list, weights, min_rate)
+    poles_at, _, _ = scan(prob, order_list, weights, min_rate,
+                          pole_starts=(subspace_pole_starts(est, D, weights, max(order_list))
+                                       if pole_init == "subspace" else None))
     out = []
     for fd in feedthrough_opts:
         prob_fd = prob if not np.any(fd) else _prepare(est, D, transient, fd)[0]
@@ -77,6 +79,45 @@ def per_input_candidates(est, hold, order_list, D, feedthrough_opts, *, n_repeat
                              regularization, n_repeat=n_repeat, poles_one=poles_at[n])
             out.append(_scored("per_input", n, fd, D, None, res, hold))
     return out
+
+
+def subspace_pole_starts(est, D, weights, top: int):
+    """Starting poles for the per-input scan from CVA subspace models of the estimation data: for ``n`` poles per
+    input, the subspace model of ``n * n_inputs`` states (the default horizon for ``top * n_inputs`` states, at
+    most ``horizon * n_outputs - 1``; input dead times removed),
+    and for each input the poles of the square-root balanced truncation of its column (outputs weighted by
+    *weights*) to ``n`` states.  Returns a function of ``n`` (``None`` where no start can be formed)."""
+    from ._search import _balanced_truncation
+
+    n_y, n_u = est[0].n_outputs, est[0].n_inputs
+    d_in = np.min(np.asarray(D, int), axis=0)
+    try:
+        us, ys, _ = _delayed_inputs(est, d_in)
+        n_short = min(len(u) for u in us)
+        h = default_horizon(n_short, n_u, n_y, top * n_u)
+        if n_short - 2 * h + 1 < 2 * h * (n_u + n_y):
+            return None
+        dec = _decompose(us, ys, h, "cva")
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    models = {}
+
+    def starts(n):
+        m = min(n * n_u, h * n_y - 1)
+        if m < n:
+            return None
+        try:
+            if m not in models:
+                models[m] = _fit_order(us, ys, dec, m, False)
+            f = models[m]
+            out = []
+            for j in range(n_u):
+                Ar, _, _, _ = _balanced_truncation(f["A"], f["B"][:, [j]], f["C"] * weights[:, None], n)
+                out.append(np.linalg.eigvals(Ar))
+            return out
+        except (np.linalg.LinAlgError, ValueError):
+            return None
+    return starts
 
 
 def subspace_candidates(est, hold, order_list, D, feedthrough_opts, *, regularization, transient, structures):

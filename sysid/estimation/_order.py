@@ -69,7 +69,7 @@ from ._auto import (AUTO_STRUCTURES, Candidate, delay_variants, key, per_input_c
 from ._holdout import holdout_fit, simulation_fit, split_folds, split_holdout
 from ._lsq import _prepare, feedthrough_rows
 from ._obf import OBFResult, _final_fit, refit_coefficients
-from ._poles import _poles_from_groups
+from ._poles import _groups_from_poles, _poles_from_groups
 from ._regularise import REGULARIZATIONS
 from ._search import _add_all_and_refine, _add_pole, _initial_weights, _search_dof
 from ._structure import per_input_spec
@@ -191,9 +191,12 @@ class OrderSelection:
 
 
 # ---------------------------------------------------------------------------------------------- the nested scan
-def _nested_scan(prob, order_list, weights, min_rate, *, max_iter, rng=None, n_draws=500):
+def _nested_scan(prob, order_list, weights, min_rate, *, max_iter, rng=None, n_draws=500, pole_starts=None):
     """Poles of every order ``1..max(order_list)`` (nested: each order starts from the previous one); with *rng*
-    also the pole-search degrees of freedom of every step (module documentation)."""
+    also the pole-search degrees of freedom of every step (module documentation).  *pole_starts* (optional): a
+    function of the order giving per-input starting poles (from a subspace model,
+    :func:`sysid.estimation._auto.subspace_pole_starts`); at every order that start is refined beside the nested
+    one and the poles with the lower output-error cost are kept (and nested further)."""
     n_u = prob.n_inputs
     top = max(order_list)
     rates = np.geomspace(max(min_rate * 1.5, 1e-6), 2.0, 9)
@@ -214,11 +217,37 @@ def _nested_scan(prob, order_list, weights, min_rate, *, max_iter, rng=None, n_d
             layout, alpha, _, _, info = _add_all_and_refine(prob, layout, alpha, weights, rates, min_rate=min_rate,
                                                             max_iter=max_iter, start_iter=max(6 * max_iter, 30),
                                                             start_tol=1e-3)
+        if pole_starts is not None:
+            layout, alpha, info = _better_start(prob, layout, alpha, info, pole_starts(n), weights, min_rate,
+                                                max(6 * max_iter, 30))
         if n in order_list:
             starts = np.cumsum([0] + [sum(k) for k in layout])
             poles_at[n] = [_poles_from_groups(k, alpha[a:b]) for k, a, b in zip(layout, starts[:-1], starts[1:])]
             iters_at[n] = int(info["n_iter"])
     return poles_at, iters_at, search_dof
+
+
+def _better_start(prob, layout, alpha, info, poles, weights, min_rate, n_iter):
+    """The nested poles ``(layout, alpha)`` or those refined from *poles* (per input), whichever has the lower
+    output-error cost."""
+    if poles is None:
+        return layout, alpha, info
+    lay2, al2 = [], []
+    for p in poles:
+        k, a = _groups_from_poles(p)
+        lay2.append(k)
+        al2.append(a)
+    try:
+        al2, _, _, info2 = _refine_poles(prob, lay2, np.concatenate(al2), weights, max_iter=n_iter, tol=1e-7,
+                                         min_rate=min_rate)
+    except (np.linalg.LinAlgError, ValueError):
+        return layout, alpha, info
+    r1, _, _, _ = _vp_residual(prob, layout, alpha, weights, jacobian=False)
+    r2, _, _, _ = _vp_residual(prob, lay2, al2, weights, jacobian=False)
+    if np.isfinite(r2 @ r2) and r2 @ r2 < r1 @ r1:
+        info2 = dict(info2, n_iter=int(info.get("n_iter", 0)) + int(info2["n_iter"]))
+        return lay2, al2, info2
+    return layout, alpha, info
 
 
 def _first_poles(prob, weights, rates):
@@ -306,14 +335,14 @@ def _criteria_row(res, prob, n, N, var, search_dof, n_repeat, outputs, val, x0):
 
 # ---------------------------------------------------------------------------------------------- held-out criteria
 def _held_out(est, hold, order_list, structures, D_arg, feedthrough, *, n_repeat, transient, regularization,
-              max_iter, min_rate_arg, refine=False):
+              max_iter, min_rate_arg, refine=False, pole_init="grid"):
     ref = est[0]
     n_y, n_u = ref.n_outputs, ref.n_inputs
     fd_opts = [False, True] if isinstance(feedthrough, str) else [feedthrough]
     min_rate = 3.0 / max(e.n_samples for e in est) if min_rate_arg is None else min_rate_arg
 
-    def scan(prob, orders, weights, mr):
-        return _nested_scan(prob, orders, weights, mr, max_iter=max_iter)
+    def scan(prob, orders, weights, mr, pole_starts=None):
+        return _nested_scan(prob, orders, weights, mr, max_iter=max_iter, pole_starts=pole_starts)
 
     cands = []
     for label, D in delay_variants(est, D_arg, n_y, n_u):
@@ -322,7 +351,7 @@ def _held_out(est, hold, order_list, structures, D_arg, feedthrough, *, n_repeat
             if ok:
                 for c in per_input_candidates(est, hold, ok, D, fd_opts, n_repeat=n_repeat, transient=transient,
                                               regularization=regularization, max_iter=max_iter, min_rate=min_rate,
-                                              scan=scan):
+                                              scan=scan, pole_init=pole_init):
                     c["delay_label"] = label
                     cands.append(c)
         if {"shared", "subspace"} & set(structures):
@@ -411,7 +440,8 @@ def _warn(notes):
 def select_order(data, orders=range(1, 11), *, criterion: str = "holdout", structure: str = "auto",
                  validation=None, holdout: float = 1 / 3, x0: str = "estimate", delays="auto",
                  feedthrough="auto", n_repeat: int = 1, transient="auto", regularization: str = "tc",
-                 folds: int = 3, refine: bool = False, max_iter: int = 5, max_time_constant: float | None = None,
+                 folds: int = 3, refine: bool = False, pole_init: str = "grid", max_iter: int = 5,
+                 max_time_constant: float | None = None,
                  rng=0, n_draws: int = 500) -> OrderSelection:
     """Choose model structure and order: on held-out data by default, or by FOE (Zhu 2001) or a classical
     criterion.
@@ -444,6 +474,13 @@ def select_order(data, orders=range(1, 11), *, criterion: str = "holdout", struc
         Also try the best three shared-basis candidates with their poles and input matrix refined for the output
         error (:mod:`sysid.estimation._shared`; default ``False``: on the shipped real records the refined models
         won the held-out comparison more often than they validated better).
+    pole_init : {"grid", "subspace"}
+        Start of the per-input pole scan at every order: ``"grid"`` (default) the previous order's poles plus one
+        new real pole screened on a grid of rates; ``"subspace"`` also the poles of a CVA subspace model's
+        per-input balanced truncations, keeping whichever refines to the lower output-error cost
+        (:func:`sysid.estimation._auto.subspace_pole_starts`).  ``"subspace"`` finds lower costs, but on the
+        shipped MIMO records its models won the held-out comparison without validating better, so it is not the
+        default (docs/method.md §8).
     x0 : {"estimate", "zero"}
         Initial state of the simulations on held-out or validation data: estimated by least squares (default; a
         record that does not start at rest is judged fairly) or zero.
@@ -490,6 +527,7 @@ def select_order(data, orders=range(1, 11), *, criterion: str = "holdout", struc
     check_choice("criterion", criterion, set(_CRITERIA))
     check_choice("structure", structure, set(_STRUCTURES))
     check_choice("x0", x0, {"estimate", "zero"})
+    check_choice("pole_init", pole_init, {"grid", "subspace"})
     check_choice("regularization", regularization, set(REGULARIZATIONS))
     if isinstance(feedthrough, str) and feedthrough == "auto":
         feedthrough = "auto"
@@ -525,7 +563,7 @@ def select_order(data, orders=range(1, 11), *, criterion: str = "holdout", struc
                               results=results, outputs=list(ref.outputs), structure="per_input", notes=notes)
     structures = AUTO_STRUCTURES if structure == "auto" else (structure,)
     opts = dict(n_repeat=n_repeat, transient=transient, regularization=regularization, max_iter=max_iter,
-                min_rate_arg=min_rate, refine=bool(refine))
+                min_rate_arg=min_rate, refine=bool(refine), pole_init=pole_init)
     min_samples = max(20, 4 * max(order_list))
     if criterion == "holdout":
         est, tails = split_holdout(exps, holdout, min_samples=min_samples)
