@@ -53,9 +53,10 @@ from ._validation import CompareResult, ResidualTestResult, compare, residual_te
 from ._freqfit import FrequencyFitResult, ReductionResult, fit_frequency_response, reduce_model
 from ._delay import DelayCover, delay_bound, delay_cover, delay_weight
 from ._invalidation import (ConsistencyCertificate, FrequencyBounds, InvalidationCurve, InvalidationResult,
-                            InvalidationWitness, frequency_bounds, invalidate, invalidation_curve)
-from ._weights import (WEIGHT_FORMAT, WeightFit, check_weight, combine_uncertainty, fit_weight, load_weight,
-                       plot_weight, save_weight, weight_response)
+                            InvalidationWitness, estimate_noise_bound, frequency_bounds, invalidate,
+                            invalidation_curve)
+from ._weights import (WEIGHT_FORMAT, WeightFit, check_weight, combine_uncertainty, fill_uninformed, fit_weight,
+                       load_weight, load_weight_samples, plot_weight, save_weight, weight_response)
 from . import paper
 from . import datasets
 
@@ -81,9 +82,11 @@ __all__ = [
     # reduction
     "fit_frequency_response", "reduce_model", "FrequencyFitResult", "ReductionResult",
     # uncertainty
-    "invalidate", "invalidation_curve", "frequency_bounds", "InvalidationResult", "InvalidationCurve",
+    "invalidate", "invalidation_curve", "frequency_bounds", "estimate_noise_bound", "InvalidationResult",
+    "InvalidationCurve",
     "ConsistencyCertificate", "InvalidationWitness", "FrequencyBounds", "delay_bound", "delay_weight",
     "delay_cover", "DelayCover", "combine_uncertainty", "fit_weight", "WeightFit", "save_weight", "load_weight",
+    "load_weight_samples", "fill_uninformed",
     "weight_response", "plot_weight", "check_weight", "WEIGHT_FORMAT",
     # the paper
     "paper",

@@ -74,8 +74,9 @@ from ._errors import SolverError
 from ._lti import as_statespace, freqresp, is_discrete, simulate
 from ._util import check_choice, check_finite_array, check_int, check_nonnegative, check_positive
 
-__all__ = ["invalidate", "invalidation_curve", "frequency_bounds", "InvalidationResult", "InvalidationCurve",
-           "ConsistencyCertificate", "InvalidationWitness", "FrequencyBounds"]
+__all__ = ["invalidate", "invalidation_curve", "frequency_bounds", "estimate_noise_bound", "initial_state_fit",
+           "InvalidationResult", "InvalidationCurve", "ConsistencyCertificate", "InvalidationWitness",
+           "FrequencyBounds"]
 
 _RELAX = 1.6
 _BETAS = (10.0, 100.0)
@@ -93,7 +94,9 @@ def _discretise(model, dt: float, name: str = "model"):
             raise ValueError(f"{name} has dt = {mdt} s but the data have dt = {dt} s; resample the data or "
                              f"re-discretise the model")
         return as_statespace(model)
-    return as_statespace(control.sample_system(model, dt, method="zoh"))
+    # MIMO transfer matrices are sampled through their state-space realisation (python-control samples only SISO
+    # transfer functions)
+    return as_statespace(control.sample_system(as_statespace(model), dt, method="zoh"))
 
 
 def _check_names(model, data) -> None:
@@ -297,7 +300,8 @@ class ConsistencyCertificate:
     gamma: float
     noise_norm: float
     noise_bound: float
-    residual: float  # ||v - Z h - d|| (rounding only)
+    residual: float  # ||v - Z h - d - free_response|| (rounding only)
+    free_response: np.ndarray | None = None   # (N, n_y) the model's free response from an estimated initial state
 
     def summary(self) -> str:
         return (f"consistent: causal LTI Delta with ||T_h||_2 <= {self.gamma:.6g} ({self.markov.shape[0]} Markov "
@@ -340,6 +344,9 @@ class InvalidationResult:
     certificate_: ConsistencyCertificate = field(repr=False)
     witness_: InvalidationWitness = field(repr=False)
     options: dict = field(repr=False, default_factory=dict)
+    x0: str = "zero"
+    noise_bound_estimated: bool = False
+    notes: list = field(default_factory=list)
 
     @property
     def gamma_upper(self) -> float:
@@ -375,13 +382,15 @@ class InvalidationResult:
 
     def summary(self) -> str:
         lines = [f"Model invalidation (Poolla et al. 1994), {self.structure} uncertainty, N = {self.n_samples}",
-                 f"  noise bound ||d||_2 <= {self.noise_bound:.6g}",
+                 f"  noise bound ||d||_2 <= {self.noise_bound:.6g}"
+                 + (" (estimated from the residual's first differences)" if self.noise_bound_estimated else ""),
+                 f"  initial state: {'estimated' if self.x0 == 'estimated' else 'at rest'}",
                  f"  gamma_min = {self.gamma_min:.6g}  (certified: a causal LTI Delta reproduces the data)",
                  f"  lower bound {self.gamma_lower:.6g}  (certified: smaller levels are invalidated); "
                  f"relative gap {self.gap:.2e}",
                  f"  solver: ADMM on the block-circulant embedding, K = {self.n_fft}, {self.iterations} iterations,"
                  f" status {self.status}"]
-        return "\n".join(lines)
+        return "\n".join(lines + [f"Note: {n}" for n in self.notes])
 
     def to_dataframe(self) -> pd.DataFrame:
         return pd.DataFrame([{"noise_bound": self.noise_bound, "gamma_min": self.gamma_min,
@@ -439,8 +448,74 @@ class InvalidationCurve:
 
 
 # --------------------------------------------------------------------------------------------------- core
-def _problem(model, data, structure, weight):
-    """(v, z, p, TG, cG, N) of the Toeplitz problem for one experiment."""
+_X0 = ("auto", "estimate", "zero")
+_REST_LEVEL = 0.99
+
+
+def initial_state_fit(G, u: np.ndarray, y: np.ndarray, x0: str = "auto") -> tuple[np.ndarray, np.ndarray, dict]:
+    """The nominal model's forced output ``G u`` and its free response ``O x0`` on a record.
+
+    ``x0="estimate"``: ``x0`` by least squares on ``y - G u`` (``O`` the free-response regressors ``C A^t``);
+    ``"zero"``: at rest; ``"auto"``: estimated when the record does not start at rest, i.e. when the reduction of
+    the residual sum of squares exceeds the 99 % quantile of ``chi2(n_states)`` times the residual variance (the
+    F-type test of a nuisance with ``n_states`` parameters; docs/method.md §10).  Returns ``(yG, y_free, info)``;
+    *info* holds ``x0`` ("estimated" or "zero"), ``at_rest`` (the test's verdict, or None when not tested) and the
+    statistic."""
+    from scipy.stats import chi2
+
+    from .estimation._ssfilter import ss_free
+
+    check_choice("x0", x0, _X0)
+    yG = simulate(G, u)
+    n = int(G.nstates)
+    free = np.zeros_like(yG)
+    info = {"x0": "zero", "at_rest": None, "statistic": None, "threshold": None}
+    if x0 == "zero" or n == 0:
+        return yG, free, info
+    A, C = np.asarray(G.A, float), np.asarray(G.C, float)
+    O = ss_free(A, C, len(u))                                 # (N, n_y, n)
+    r0 = (y - yG).ravel()
+    Om = O.reshape(-1, n)
+    xh = np.linalg.lstsq(Om, r0, rcond=None)[0]
+    fr = (Om @ xh).reshape(yG.shape)
+    ss0, ss1 = float(r0 @ r0), float(np.sum((r0 - fr.ravel()) ** 2))
+    dof = max(r0.size - n, 1)
+    stat = (ss0 - ss1) / max(ss1 / dof, 1e-300)
+    thr = float(chi2.ppf(_REST_LEVEL, n))
+    info.update(statistic=float(stat), threshold=thr, at_rest=bool(stat <= thr))
+    if x0 == "estimate" or stat > thr:
+        info["x0"] = "estimated"
+        return yG, fr, info
+    return yG, free, info
+
+
+def estimate_noise_bound(model, data, *, x0: str = "auto") -> float:
+    """A noise bound ``alpha`` for :func:`invalidate` from the residual of the nominal model: the white-noise level
+    of its first differences (model error is smooth at the sample rate, sensor noise is not),
+    ``sigma_i = std(diff(r_i)) / sqrt(2)``, ``alpha = sqrt(N sum_i sigma_i^2)`` (docs/method.md §10).  The
+    residual is that of the simulation from the initial state *x0* (as in :func:`invalidate`)."""
+    exps = as_experiments(data)
+    if len(exps) != 1:
+        raise ValueError(f"estimate_noise_bound needs one contiguous experiment, got {len(exps)}")
+    d = exps[0]
+    G = _discretise(model, d.dt)
+    y = np.asarray(d.y, float)
+    yG, free, _ = initial_state_fit(G, np.asarray(d.u, float), y, x0)
+    r = y - yG - free
+    sig = np.std(np.diff(r, axis=0), axis=0) / np.sqrt(2.0)
+    return float(np.sqrt(r.shape[0] * np.sum(sig ** 2)))
+
+
+def _noise_arg(noise_bound, model, data, x0):
+    if isinstance(noise_bound, str):
+        check_choice("noise_bound", noise_bound, ("estimate",))
+        return estimate_noise_bound(model, data, x0=x0), True
+    return check_nonnegative("noise_bound", noise_bound), False
+
+
+def _problem(model, data, structure, weight, x0="zero", with_info=False, x0_vector=None):
+    """(v, z, p, TG, cG, N) of the Toeplitz problem for one experiment (and the initial-state info, with the
+    pieces :func:`_refine_x0` needs).  *x0_vector*: a given initial state of the nominal model."""
     exps = as_experiments(data)
     if len(exps) != 1:
         raise ValueError(f"invalidate needs one contiguous experiment, got {len(exps)} (segments of a log with gaps"
@@ -455,7 +530,17 @@ def _problem(model, data, structure, weight):
     u = np.asarray(d.u, float)
     y = np.asarray(d.y, float)
     N = d.n_samples
-    yG = simulate(G, u)
+    yG, free, x0_info = initial_state_fit(G, u, y, x0 if x0_vector is None else "zero")
+    if x0_vector is not None and G.nstates:
+        from .estimation._ssfilter import ss_free
+
+        free = ss_free(np.asarray(G.A, float), np.asarray(G.C, float), N) @ np.asarray(x0_vector, float)
+        x0_info["x0"] = "estimated"
+    x0_info["forced"] = yG
+    x0_info["G"] = G
+    # the nominal output includes its free response from the estimated initial state: y = (I + W Delta)(G u +
+    # O x0) + d for the output-multiplicative structure
+    yG = yG + free
     v = y - yG
     W = None
     if weight is not None:
@@ -491,6 +576,9 @@ def _problem(model, data, structure, weight):
         cG = _circ_norm_bound(mk, scipy.fft.next_fast_len(2 * N))
     if not np.any(z):
         raise ValueError("the uncertainty input z is identically zero (no excitation): nothing to validate")
+    x0_info["filt"] = filt
+    if with_info:
+        return v, z, p, TG, cG, N, x0_info
     return v, z, p, TG, cG, N
 
 
@@ -530,8 +618,18 @@ def _lower_bound(v, z, alpha, cG):
     return max(best, 0.0), InvalidationWitness(x=x_best, gamma_bound=max(best, 0.0), description=desc)
 
 
-def _admm(op: _Operator, v, alpha, K, max_iter, tol, state=None, beta_=1.0):
-    """min_h max_k sigma_max(DFT_K h) s.t. ||v - Z h|| <= alpha (scaled units); returns (x, iters, state)."""
+def _off(r: np.ndarray, Q) -> np.ndarray:
+    """The part of *r* ``(N, p)`` orthogonal to the columns of *Q* ``(N p, n)`` (orthonormal); *r* when ``Q`` is
+    None."""
+    if Q is None:
+        return r
+    f = r.ravel()
+    return (f - Q @ (Q.T @ f)).reshape(r.shape)
+
+
+def _admm(op: _Operator, v, alpha, K, max_iter, tol, state=None, beta_=1.0, Q=None):
+    """min_h max_k sigma_max(DFT_K h) s.t. ||P (v - Z h)|| <= alpha (scaled units), ``P`` the projection off the
+    columns of *Q* (a free initial response; identity without); returns (x, iters, state)."""
     N, p, q = op.N, op.p, op.q
     L = K - N + 1
     margin = 1e-4
@@ -560,8 +658,10 @@ def _admm(op: _Operator, v, alpha, K, max_iter, tol, state=None, beta_=1.0):
         Zxh = _RELAX * Zx + (1 - _RELAX) * (v - d_old)
         g, _ = _prox_max_sigma(Exh + u1, 1.0 / rho, K)
         r = v - Zxh - u2
-        nr = np.linalg.norm(r)
-        d = r if nr <= alpha_run else r * (alpha_run / nr)
+        rp = _off(r, Q)
+        nr = np.linalg.norm(rp)
+        # projection on {Q c + e : ||e|| <= alpha}: the free-response part is kept, the rest clipped to the ball
+        d = r if nr <= alpha_run else r - rp * (1.0 - alpha_run / nr)
         u1 += Exh - g
         u2 += Zxh + d - v
         r1 = Ex - g
@@ -581,7 +681,7 @@ def _admm(op: _Operator, v, alpha, K, max_iter, tol, state=None, beta_=1.0):
                 u2 *= 2.0
             if it % 50 == 0:
                 gam = _circ_norm_bound(Ex, K)
-                feas = np.linalg.norm(v - Zx) <= alpha * (1 + 1e-12) + 1e-13 * np.linalg.norm(v)
+                feas = np.linalg.norm(_off(v - Zx, Q)) <= alpha * (1 + 1e-12) + 1e-13 * np.linalg.norm(v)
                 settled = pri < tol * scale and dua < tol * scale and abs(gam - last) <= tol * gscale
                 if settled and feas:
                     break
@@ -593,7 +693,7 @@ def _admm(op: _Operator, v, alpha, K, max_iter, tol, state=None, beta_=1.0):
     return x, it, (g, d, u1, u2, rho)
 
 
-def _solve(v, z, p, TG, cG, alpha, *, n_fft, tol, max_iter, state=None):
+def _solve(v, z, p, TG, cG, alpha, *, n_fft, tol, max_iter, state=None, Q=None):
     """ADMM with the data-fit block weighted by beta = 10, then (if that run ends without a certificate) 100.
 
     ``||Z|| <= 1`` after dividing z by ``c``; multiplying z, v and alpha by beta leaves the problem and h
@@ -617,23 +717,26 @@ def _solve(v, z, p, TG, cG, alpha, *, n_fft, tol, max_iter, state=None):
         budget = max(1, max_iter // len(_BETAS)) if attempt < len(_BETAS) - 1 else max(1, max_iter - total)
         op = _Operator(z * (beta / cz), p, TGs)
         st = state[1] if (state is not None and state[0] == beta) else None
-        x, iters, st = _admm(op, v * beta, alpha * beta, K, budget, tol, st, beta)
+        x, iters, st = _admm(op, v * beta, alpha * beta, K, budget, tol, st, beta, Q)
         total += iters
-        dres = v - op.apply(x[:N]) / beta
+        dres = _off(v - op.apply(x[:N]) / beta, Q)          # the noise (without the free initial response)
         dnorm = float(np.linalg.norm(dres))
         status = "converged" if iters < budget else "max_iter"
         if dnorm <= alpha * (1 + 1e-9) + 1e-12 * vnorm:
             gam = _circ_norm_bound(x, K) / c
+            free = v - op.apply(x[:N]) / beta - dres          # in the span of Q (zero without)
             cert = ConsistencyCertificate(markov=x / c, noise=dres, gamma=gam, noise_norm=dnorm, noise_bound=alpha,
-                                          residual=float(np.linalg.norm(v - op.apply(x[:N]) / beta - dres)))
+                                          residual=float(np.linalg.norm(v - op.apply(x[:N]) / beta - dres - free)),
+                                          free_response=free if Q is not None else None)
             return gam, cert, total, f"{status} (beta {beta:g})", K, (beta, st)
     raise SolverError(f"ADMM did not reach a certificate within max_iter = {max_iter} iterations: noise needed "
                       f"{dnorm:.6g} > noise bound {alpha:.6g} (status {status}); raise max_iter, or the noise "
                       f"bound (a bound far below the actual noise asks for deconvolution)")
 
 
-def invalidate(model, data, *, structure: str = "output-multiplicative", weight=None, noise_bound=0.0,
-               tol: float = 1e-4, max_iter: int = 20000, n_fft: int | None = None) -> InvalidationResult:
+def invalidate(model, data, *, structure: str = "output-multiplicative", weight=None, noise_bound="estimate",
+               x0: str = "auto", tol: float = 1e-4, max_iter: int = 20000,
+               n_fft: int | None = None) -> InvalidationResult:
     """Smallest uncertainty level at which the data do not invalidate the model (Poolla et al. 1994).
 
     Parameters
@@ -641,14 +744,20 @@ def invalidate(model, data, *, structure: str = "output-multiplicative", weight=
     model : control.StateSpace or control.TransferFunction
         Nominal model ``G`` (sampled at ``data.dt``, or continuous: then discretised with a zero-order hold).
     data : IOData
-        One experiment, in the same (deviation, scaled) units as the model, starting from rest.
+        One experiment, in the same (deviation, scaled) units as the model.
     structure : {"output-multiplicative", "additive", "input-multiplicative"}
         ``y = (I + W Delta) G u + d``, ``y = G u + W Delta u + d`` or ``y = G (I + W Delta) u + d``.
     weight : SISO LTI, optional
         Shape ``W`` of the uncertainty (stable); ``gamma_min |W(j omega)|`` is then the frequency-dependent
         bound.  Default: constant 1.
-    noise_bound : float
-        ``alpha >= 0`` with ``||d||_2 <= alpha`` over the whole record (output units).
+    noise_bound : float or "estimate"
+        ``alpha >= 0`` with ``||d||_2 <= alpha`` over the whole record (output units).  ``"estimate"`` (default):
+        the white-noise level of the nominal model's residual (:func:`estimate_noise_bound`); the value used is
+        the result's ``noise_bound`` (``noise_bound_estimated`` says which).
+    x0 : {"auto", "estimate", "zero"}
+        Initial state of the nominal model: estimated by least squares (its free response becomes part of the
+        nominal output), at rest, or (``"auto"``, default) estimated when a test says the record does not start at
+        rest (:func:`initial_state_fit`); the result's ``x0`` and ``notes`` say what was done.
     tol : float
         Relative stopping tolerance of the ADMM iteration.
     max_iter : int
@@ -678,31 +787,137 @@ def invalidate(model, data, *, structure: str = "output-multiplicative", weight=
     ----------
     Poolla et al., IEEE TAC 39(5):951-959, 1994, Lemma 2 and Theorem 3; ``docs/method.md`` §10.
     """
-    alpha = check_nonnegative("noise_bound", noise_bound)
+    check_choice("x0", x0, _X0)
+    alpha, estimated = _noise_arg(noise_bound, model, data, x0)
     check_positive("tol", tol)
     max_iter = check_int("max_iter", max_iter, minimum=1)
     if n_fft is not None:
         n_fft = check_int("n_fft", n_fft, minimum=2)
-    v, z, p, TG, cG, N = _problem(model, data, structure, weight)
-    gam, cert, iters, status, K, _ = _solve(v, z, p, TG, cG, alpha, n_fft=n_fft, tol=tol, max_iter=max_iter)
-    lo, wit = _lower_bound(v, z, alpha, cG)
+    # at rest first; with x0="estimate", or "auto" on a record that does not start at rest, the model's free
+    # response from an unknown initial state is a nuisance (any multiple of the free-response regressors O is
+    # admitted beside the noise), and the uncertainty then also acts on the free response found (two passes)
+    v, z, p, TG, cG, N, info = _problem(model, data, structure, weight, "zero", with_info=True)
+    e0 = as_experiments(data)[0]
+    rest = initial_state_fit(info["G"], np.asarray(e0.u, float), np.asarray(e0.y, float), x0)[2]
+    runs, err = [], None
+    if rest["x0"] != "estimated":
+        try:
+            runs.append(("zero", v, z, None) + _solve(v, z, p, TG, cG, alpha, n_fft=n_fft, tol=tol,
+                                                      max_iter=max_iter))
+        except SolverError as exc:
+            err = exc
+    else:
+        Q = _free_basis(info["G"], N)
+        zk = z
+        if structure == "output-multiplicative":
+            zk = z + info["filt"](_free_response_estimate(info, v, z, p, alpha, tol, max_iter))
+        try:
+            runs.append(("estimated", v, zk, Q) + _solve(v, zk, p, TG, cG, alpha, n_fft=n_fft, tol=tol,
+                                                        max_iter=max_iter, Q=Q))
+        except SolverError as exc:
+            err = exc
+    if not runs:
+        raise err
+    kind, vb, zb, Qb, gam, cert, iters, status, K, _ = min(runs, key=lambda r: r[4])
+    # lower bound: for the free response the certificate found (conditional on it when estimated)
+    lo, wit = _lower_bound(vb - (cert.free_response if cert.free_response is not None else 0.0), zb, alpha, cG)
     lo = min(lo, gam)
     return InvalidationResult(gamma_min=gam, gamma_lower=lo, noise_bound=alpha, structure=structure, n_samples=N,
-                              n_fft=K, iterations=iters, status=status, certificate_=cert, witness_=wit,
-                              options=dict(tol=tol, max_iter=max_iter, n_fft=K))
+                              n_fft=K, iterations=sum(r[6] for r in runs), status=status, certificate_=cert,
+                              witness_=wit, options=dict(tol=tol, max_iter=max_iter, n_fft=K), x0=kind,
+                              noise_bound_estimated=estimated, notes=_x0_notes(x0, rest, kind))
+
+
+def _conv(h: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Causal convolution of the Markov sequence *h* ``(N_h, p, q)`` with the signal *x* ``(N, q)``: ``(N, p)``."""
+    N = x.shape[0]
+    nfft = scipy.fft.next_fast_len(2 * N)
+    Hf = scipy.fft.rfft(h[:N], nfft, axis=0)
+    Xf = scipy.fft.rfft(x, nfft, axis=0)
+    return scipy.fft.irfft(np.einsum("fpq,fq->fp", Hf, Xf), nfft, axis=0)[:N]
+
+
+_X0_PASSES = 10
+
+
+def _lagged(x: np.ndarray, L: int) -> np.ndarray:
+    """``(N, L q)`` regressors ``x(t - k)``, ``k = 0..L-1`` (zero before the record), input-major."""
+    N, q = x.shape
+    out = np.zeros((N, L * q))
+    for j in range(q):
+        for k in range(L):
+            out[k:, j * L + k] = x[:N - k, j]
+    return out
+
+
+def _free_response_estimate(info, v, z, p, alpha, tol, max_iter):
+    """The nominal model's free response ``O x0`` for the output-multiplicative structure, where the uncertainty
+    also acts on it (``v = Delta (z + W O x0) + O x0 + d``, bilinear in ``Delta`` and ``x0``): ``Delta`` is
+    approximated by a FIR filter of ``L = min(30, N / 10)`` taps for this purpose only, and the two are found by
+    alternating least squares (``Delta`` for fixed ``x0``, then ``x0`` for fixed ``Delta``), from the
+    least-squares ``x0`` of the nominal model."""
+    from .estimation._ssfilter import ss_free
+
+    G = info["G"]
+    n = int(G.nstates)
+    N, n_y = v.shape
+    q = z.shape[1]
+    L = int(max(1, min(30, N // 10)))
+    O = ss_free(np.asarray(G.A, float), np.asarray(G.C, float), N)           # (N, n_y, n)
+    Om = O.reshape(-1, n)
+    x = np.linalg.lstsq(Om, v.ravel(), rcond=None)[0]
+    filt = info["filt"]
+    WO = [filt(O[:, :, j]) for j in range(n)]
+    Xz = _lagged(z, L)
+    XO = [_lagged(w, L) for w in WO]
+    for _ in range(_X0_PASSES):
+        free = (Om @ x).reshape(v.shape)
+        Phi = Xz + sum(XO[j] * x[j] for j in range(n))              # regressors of Delta on z + W O x0
+        H = np.linalg.lstsq(Phi, v - free, rcond=None)[0]            # (L q, n_y): output i <- lagged inputs
+        # x0 for that Delta: v - Delta z = (O + Delta W O) x0
+        r = v - Xz @ H
+        M = np.stack([O[:, :, j] + XO[j] @ H for j in range(n)], axis=2).reshape(-1, n)
+        x_new = np.linalg.lstsq(M, r.ravel(), rcond=None)[0]
+        if np.allclose(x_new, x, rtol=1e-6, atol=1e-12):
+            x = x_new
+            break
+        x = x_new
+    return (Om @ x).reshape(v.shape)
+
+
+def _free_basis(G, N: int) -> np.ndarray:
+    """Orthonormal basis ``(N n_y, r)`` of the nominal model's free responses ``C A^t x0`` over *N* samples."""
+    from .estimation._ssfilter import ss_free
+
+    n = int(G.nstates)
+    O = ss_free(np.asarray(G.A, float), np.asarray(G.C, float), N).reshape(-1, n)
+    U, sv, _ = np.linalg.svd(O, full_matrices=False)
+    keep = sv > 1e-10 * max(sv[0], 1e-300) if sv.size else np.zeros(0, bool)
+    return U[:, keep]
+
+
+def _x0_notes(x0, info, kind) -> list[str]:
+    if kind == "estimated":
+        why = (f"the record does not start at rest (the initial-state response explains {info['statistic']:.3g} "
+               f"residual variances, above the 99 % level {info['threshold']:.3g}); " if x0 == "auto" else "")
+        return [why + "the model's free response from an unknown initial state was admitted beside the noise "
+                "(x0='estimate'); the lower bound holds for the free response the certificate found"]
+    return []
 
 
 def invalidation_curve(model, data, noise_bounds, *, structure: str = "output-multiplicative", weight=None,
-                       tol: float = 1e-4, max_iter: int = 20000, n_fft: int | None = None) -> InvalidationCurve:
+                       x0: str = "auto", tol: float = 1e-4, max_iter: int = 20000,
+                       n_fft: int | None = None) -> InvalidationCurve:
     """``gamma_min`` against the noise bound: report the curve, pick alpha from a noise estimate (``docs/method.md``
-    §10).
+    §10; :func:`estimate_noise_bound`).  *x0* as in :func:`invalidate`.
 
     The runs are warm-started from one another, from the largest bound down.
     """
     a = check_finite_array("noise_bounds", noise_bounds, ndim=1)
     if a.size == 0 or np.any(a < 0):
         raise ValueError(f"noise_bounds must be a non-empty list of numbers >= 0, got {noise_bounds!r}")
-    v, z, p, TG, cG, N = _problem(model, data, structure, weight)
+    check_choice("x0", x0, _X0)
+    v, z, p, TG, cG, N = _problem(model, data, structure, weight, x0)
     order = np.argsort(a)[::-1]
     gam = np.empty(a.size)
     low = np.empty(a.size)
@@ -761,7 +976,8 @@ def _band_edges(omega):
 
 def frequency_bounds(model, data=None, *, omega=None, method: str = "smith-doyle",
                      structure: str = "output-multiplicative", noise_bound=0.0, estimate=None, level: float = 0.95,
-                     n_bands: int = 6, tol: float = 1e-4, max_iter: int = 20000) -> FrequencyBounds:
+                     n_bands: int = 6, x0: str = "auto", tol: float = 1e-4,
+                     max_iter: int = 20000) -> FrequencyBounds:
     """Frequency-dependent uncertainty bound from the data, or from the estimator's confidence regions.
 
     Parameters
@@ -787,12 +1003,20 @@ def frequency_bounds(model, data=None, *, omega=None, method: str = "smith-doyle
           covariance of ``(Re G_ij, Im G_ij)``): radius ``r_ij = q sqrt(lambda_max(cov_ij))`` per element
           (``q`` the ``chi2(2)`` quantile at *level*), ``l = ||R||_F / sigma_min(G)`` (output-multiplicative)
           or ``||R||_F`` (additive).
-    noise_bound : float
-        ``||d||_2`` over the record (>= 0).
+    noise_bound : float or "estimate"
+        ``||d||_2`` over the record (>= 0; ``"estimate"``: :func:`estimate_noise_bound`).  Default 0.
+    x0 : {"auto", "estimate", "zero"}
+        Initial state of the nominal model on the record, as in :func:`invalidate`.
     """
     method = check_choice("method", method, ("smith-doyle", "bands", "confidence"))
     structure = check_choice("structure", structure, ("output-multiplicative", "additive"))
-    alpha = check_nonnegative("noise_bound", noise_bound)
+    check_choice("x0", x0, _X0)
+    if method == "confidence":
+        alpha = check_nonnegative("noise_bound", noise_bound) if not isinstance(noise_bound, str) else 0.0
+    else:
+        if data is None:
+            raise ValueError(f"method={method!r} needs data")
+        alpha, _ = _noise_arg(noise_bound, model, data, x0)
     if method == "confidence":
         if estimate is None or not hasattr(estimate, "frequency_response"):
             raise ValueError("method='confidence' needs estimate=<estimation result with .frequency_response(omega)>")
@@ -817,9 +1041,7 @@ def frequency_bounds(model, data=None, *, omega=None, method: str = "smith-doyle
             b = Rn
         return FrequencyBounds(omega=w, bound=b, method=method, structure=structure, noise_bound=alpha,
                                details=pd.DataFrame({"omega": w, "radius_F": Rn}))
-    if data is None:
-        raise ValueError(f"method={method!r} needs data")
-    v, z, p, _, _, N = _problem(model, data, structure, None)
+    v, z, p, _, _, N = _problem(model, data, structure, None, x0)
     exp0 = as_experiments(data)[0]
     dt = exp0.dt
     nyq = math.pi / dt

@@ -325,3 +325,81 @@ def test_cli_uncertainty_replays_the_models_preprocessing(tmp_path):
     # once preprocessed like the estimation data, the drift is gone: the data are the model's output plus noise
     assert lm.max() < 0.05
     # (offsets and scaling alone would leave the drift in: ADMM then needs a noise norm of about 2, far above it)
+
+
+# ---------------------------------------------------------------------------------------------- initial state
+def _away_from_rest_case(n, x0, seed=0, gain=0.3, rel_noise=1e-3):
+    """The all-pass case of ``siso_case`` on a plant that starts from the state *x0*: ``y = (I + Delta)(G u +
+    free response) + d``, ``Delta = 0.3 * all-pass`` (so the true level is 0.3)."""
+    rng = np.random.default_rng(seed)
+    u = gbn(n, 0.1, rng)
+    G = control.ss(control.tf(B_G, A_G, 1.0))
+    A, B, C, D = (np.asarray(m, float) for m in (G.A, G.B, G.C, G.D))
+    x = np.asarray(x0, float)
+    z = np.empty(n)
+    for k in range(n):
+        z[k] = (C @ x)[0] + D[0, 0] * u[k]
+        x = A @ x + B[:, 0] * u[k]
+    y = z + gain * scipy.signal.lfilter([-0.5, 1.0], [1.0, -0.5], z)
+    e = rng.standard_normal(n)
+    alpha = rel_noise * np.linalg.norm(y)
+    return G, IOData(y + e * (alpha / np.linalg.norm(e)), u, 1.0), alpha
+
+
+@pytest.mark.parametrize("x0", ["estimate", "auto"])
+def test_record_away_from_rest_brackets_the_true_level(x0):
+    G, data, alpha = _away_from_rest_case(1000, [8.0, -5.0])
+    r = sysid.invalidate(G, data, noise_bound=alpha, x0=x0, tol=1e-3)
+    assert r.x0 == "estimated"
+    assert r.gamma_lower <= 0.3 <= r.gamma_min * (1 + 1e-3) and r.gamma_min <= 0.3 * 1.005
+    assert r.gamma_lower > 0.29
+    assert "initial state" in r.summary() and r.notes
+    if x0 == "auto":
+        assert "does not start at rest" in r.notes[0]
+
+
+def test_record_away_from_rest_has_no_certificate_at_rest():
+    G, data, alpha = _away_from_rest_case(300, [8.0, -5.0])
+    with pytest.raises(sysid.SolverError):
+        sysid.invalidate(G, data, noise_bound=alpha, x0="zero", tol=1e-3, max_iter=2000)
+
+
+def test_auto_keeps_a_record_at_rest_at_rest():
+    G, data, alpha = siso_case(300)
+    r = sysid.invalidate(G, data, noise_bound=alpha, tol=1e-3)
+    assert r.x0 == "zero" and not r.notes
+    assert 0.27 <= r.gamma_min <= 0.3003
+
+
+def test_noise_bound_estimate_of_white_noise():
+    """With the exact model the residual is the noise: the difference estimate recovers ||d||_2 within 5 %."""
+    rng = np.random.default_rng(4)
+    n = 2000
+    u = gbn(n, 0.1, rng)
+    y0 = scipy.signal.lfilter(B_G, A_G, u)
+    d = 0.05 * rng.standard_normal(n)
+    data = IOData(y0 + d, u, 1.0)
+    G = control.tf(B_G, A_G, 1.0)
+    a = sysid.estimate_noise_bound(G, data)
+    assert a == pytest.approx(np.linalg.norm(d), rel=0.05)
+    r = sysid.invalidate(G, data, tol=1e-3)                       # the default: the estimated bound
+    assert r.noise_bound_estimated and r.noise_bound == pytest.approx(a)
+    assert "estimated from the residual" in r.summary()
+
+
+def test_mimo_transfer_matrix_models_are_accepted():
+    """A continuous 2x2 transfer matrix (sampled through its state-space realisation) and its state-space form
+    give the same gamma_min."""
+    rng = np.random.default_rng(2)
+    Gc = control.tf([[[1.0], [0.5]], [[0.2], [2.0]]], [[[10.0, 1.0], [5.0, 1.0]], [[8.0, 1.0], [20.0, 1.0]]])
+    Gd = control.sample_system(control.ss(Gc), 1.0, method="zoh")
+    u = np.column_stack([gbn(400, 0.1, rng), gbn(400, 0.1, rng)])
+    yG = sysid._lti.simulate(Gd, u)
+    y = yG * 1.1 + 1e-3 * rng.standard_normal(yG.shape)
+    data = IOData(y, u, 1.0)
+    r1 = sysid.invalidate(Gc, data, noise_bound=0.05, tol=1e-3, x0="zero")
+    r2 = sysid.invalidate(Gd, data, noise_bound=0.05, tol=1e-3, x0="zero")
+    assert r1.gamma_min == pytest.approx(r2.gamma_min, rel=1e-6)
+    assert r1.gamma_min <= 0.1 * 1.01
+    fb = sysid.frequency_bounds(Gc, data, noise_bound=0.05)
+    assert np.nanmax(fb.bound) < 0.2
