@@ -283,7 +283,11 @@ class IOData:
         dt : float, optional
             Sample time when there is no time column.
         units : dict, optional
-            ``{column: unit}``.
+            ``{column: unit}`` (default: ``df.attrs["units"]``, which :meth:`to_dataframe` writes).
+
+        Without *time* and *dt*, the ``dt`` that :meth:`to_dataframe` stores in ``df.attrs`` is used (and the index
+        as the time), so ``IOData.from_dataframe(d.to_dataframe(), d.inputs, d.outputs)`` gives ``d`` back with its
+        units.
         """
         if not isinstance(df, pd.DataFrame):
             raise TypeError(f"df must be a pandas DataFrame, got {type(df).__name__}")
@@ -300,11 +304,15 @@ class IOData:
             missing = [c for c in cols if c not in df.columns]
             if missing:
                 raise DataError(f"{arg}: unknown column(s) {missing!r}; the table has {list(map(str, df.columns))!r}")
+        t0 = 0.0
+        if time is None and dt is None and df.attrs.get("dt") is not None:
+            dt = float(df.attrs["dt"])
+            if len(df.index) and pd.api.types.is_numeric_dtype(df.index):
+                t0 = float(df.index[0])
         if (time is None) == (dt is None):
             raise ValueError("give exactly one of time (a column) and dt (seconds), got "
                              f"time={time!r}, dt={dt!r}")
-        units = dict(units or {})
-        t0 = 0.0
+        units = {**dict(df.attrs.get("units") or {}), **dict(units or {})}
         start_time = None
         if time is not None:
             col = df[time]

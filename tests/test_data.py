@@ -149,3 +149,14 @@ def test_history_scaling_undoes_eq18():
     np.testing.assert_allclose(R2, R)
     np.testing.assert_allclose(s.y, (d.y - yoff) @ L2.T, atol=1e-12)
     np.testing.assert_allclose(s.u, np.linalg.solve(R2, (d.u - uoff).T).T, atol=1e-12)
+
+
+def test_dataframe_round_trip_keeps_units_dt_and_time():
+    d = sysid.datasets.load("gas-furnace")[10:60]
+    e = sysid.IOData.from_dataframe(d.to_dataframe(), d.inputs, d.outputs)
+    assert e.output_units == d.output_units and e.input_units == d.input_units
+    assert e.dt == d.dt and np.allclose(e.time, d.time)
+    np.testing.assert_array_equal(e.y, d.y)
+    # an explicit unit overrides the stored one
+    f = sysid.IOData.from_dataframe(d.to_dataframe(), d.inputs, d.outputs, units={"co2": "percent"})
+    assert f.output_units == ["percent"]
