@@ -19,7 +19,7 @@ The data flow, and where each step lives:
   :func:`estimate_arx` (:class:`ARXResult`); every result is an :class:`EstimationResult`; frequency responses with confidence regions
   (:class:`FrequencyResponse`, also :class:`OBFFrequencyResponse`).
   Models are python-control objects, stored with :func:`save_model` / :func:`load_model` (:func:`add_io_delay`).
-* **validation** -- :func:`compare` (:class:`CompareResult`), :func:`residual_tests` (:class:`ResidualTestResult`).
+* **validation** -- :func:`compare` (:class:`CompareResult`; several models: :class:`CompareSet`), :func:`residual_tests` (:class:`ResidualTestResult`).
 * **reduction** -- :func:`fit_frequency_response` (:class:`FrequencyFitResult`), :func:`reduce_model`
   (:class:`ReductionResult`).
 * **uncertainty** -- :func:`invalidate` and :func:`invalidation_curve` (Poolla et al. 1994;
@@ -49,7 +49,7 @@ from .estimation import (ARXResult, EstimationResult, FrequencyResponse, OBFFreq
                          OverfitWarning, SubspaceResult, estimate_arx, estimate_obf, estimate_subspace, obf_basis,
                          select_order)
 from ._modelio import add_io_delay, load_model, save_model
-from ._validation import CompareResult, ResidualTestResult, compare, residual_tests
+from ._validation import CompareResult, CompareSet, ResidualTestResult, compare, residual_tests
 from ._freqfit import FrequencyFitResult, ReductionResult, fit_frequency_response, reduce_model
 from ._delay import DelayCover, delay_bound, delay_cover, delay_weight
 from ._invalidation import (ConsistencyCertificate, FrequencyBounds, InvalidationCurve, InvalidationResult,
@@ -78,7 +78,7 @@ __all__ = [
     "OverfitWarning",
     "save_model", "load_model", "add_io_delay",
     # validation
-    "compare", "residual_tests", "CompareResult", "ResidualTestResult",
+    "compare", "residual_tests", "CompareResult", "CompareSet", "ResidualTestResult",
     # reduction
     "fit_frequency_response", "reduce_model", "FrequencyFitResult", "ReductionResult",
     # uncertainty

@@ -36,7 +36,7 @@ from ._data import IOData, as_experiments
 from ._lti import as_statespace, io_names, is_discrete, simulate
 from ._util import check_choice, check_int, describe
 
-__all__ = ["compare", "residual_tests", "CompareResult", "ResidualTestResult"]
+__all__ = ["compare", "residual_tests", "CompareResult", "CompareSet", "ResidualTestResult"]
 
 _TIME_UNITS = {"s": 1.0, "min": 60.0, "h": 3600.0}
 _X0_ROWS = 20_000  # samples used to estimate an initial state
@@ -280,14 +280,81 @@ class CompareResult:
         return axes
 
 
-def compare(model, data, *, x0="zero") -> CompareResult:
+class CompareSet:
+    """Outcome of :func:`compare` with several models: one :class:`CompareResult` per model, side by side.
+
+    Attributes
+    ----------
+    results : dict
+        ``{name: CompareResult}`` in the order given.
+    """
+
+    def __init__(self, results: dict):
+        self.results = dict(results)
+
+    @property
+    def fit_percent(self) -> pd.DataFrame:
+        """Fit % per model (rows) and output (columns)."""
+        first = next(iter(self.results.values()))
+        return pd.DataFrame([r.fit_percent for r in self.results.values()], index=list(self.results),
+                            columns=first.outputs)
+
+    def to_dataframe(self) -> pd.DataFrame:
+        frames = []
+        for name, r in self.results.items():
+            df = r.to_dataframe()
+            df.insert(0, "model", name)
+            frames.append(df)
+        return pd.concat(frames, ignore_index=True)
+
+    def summary(self) -> str:
+        first = next(iter(self.results.values()))
+        lines = [f"Simulation fit (100 (1 - NRMSE)) of {len(self.results)} models, initial state: "
+                 f"{first.x0_method}", self.fit_percent.to_string(float_format=lambda v: f"{v:.2f}")]
+        return "\n".join(lines)
+
+    def __str__(self) -> str:
+        return self.summary()
+
+    def plot(self, ax=None, *, time_unit: str = "s"):
+        """Measured outputs and every model's simulation (first experiment), one axis per output."""
+        import matplotlib.pyplot as plt
+
+        first = next(iter(self.results.values()))
+        meas = first._meas_list()[0]
+        n_y = meas.n_outputs
+        scale = {"s": 1.0, "min": 60.0, "h": 3600.0}[time_unit]
+        if ax is None:
+            _, ax = plt.subplots(n_y, 1, figsize=(8, 2.4 * n_y), sharex=True, squeeze=False)
+            ax = ax[:, 0]
+        ax = np.atleast_1d(ax)
+        t = meas.time / scale
+        for i in range(n_y):
+            ax[i].plot(t, meas.y[:, i], color="k", lw=1.0, label="measured")
+            for name, r in self.results.items():
+                ax[i].plot(t, r._sim_list()[0].y[:, i], lw=1.0, label=f"{name} ({r.fit_percent[i]:.1f} %)")
+            unit = meas.output_units[i]
+            ax[i].set_ylabel(f"{meas.outputs[i]} [{unit or '-'}]")
+            ax[i].legend(fontsize=8)
+        ax[-1].set_xlabel(f"time [{time_unit}]")
+        return ax
+
+
+def _model_name(m, k: int) -> str:
+    name = getattr(getattr(m, "model", m), "name", "") or ""
+    return name if name and not name.startswith("sys[") else f"model {k + 1}"
+
+
+def compare(model, data, *, x0="zero"):
     """Simulate *model* on the inputs of *data* and measure the fit per output (MATLAB's ``compare``).
 
     Parameters
     ----------
-    model : control.StateSpace, control.TransferFunction or estimation result
+    model : control.StateSpace, control.TransferFunction or estimation result; or a list or dict of them
         Sampled (its ``dt`` must equal the data's) or continuous (discretised with a zero-order hold at the
-        data's ``dt``).  A result (e.g. of :func:`sysid.estimate_obf`) contributes its ``.model``.
+        data's ``dt``).  A result (e.g. of :func:`sysid.estimate_obf`) contributes its ``.model``.  Several
+        models (a list, or a dict ``{name: model}``) are compared side by side on the same data: the result is
+        a :class:`CompareSet`.
     data : IOData or list of IOData
         Validation data in the units of the model (e.g. the same preprocessing as the estimation data, or a model
         loaded in physical units with :func:`sysid.load_model` and physical deviations).
@@ -319,6 +386,15 @@ def compare(model, data, *, x0="zero") -> CompareResult:
     L. Ljung, *System Identification: Theory for the User*, 2nd ed., 1999, §16.6 (model validation).
     Paper, Fig. 4 (measured vs simulated outputs).
     """
+    if isinstance(model, dict) or isinstance(model, (list, tuple)):
+        items = list(model.items()) if isinstance(model, dict) else [(_model_name(m, k), m)
+                                                                      for k, m in enumerate(model)]
+        if not items:
+            raise ValueError("model: give at least one model, got an empty collection")
+        names = [n for n, _ in items]
+        if len(set(names)) != len(names):
+            items = [(f"{n} ({k + 1})", m) for k, (n, m) in enumerate(items)]
+        return CompareSet({str(n): compare(m, data, x0=x0) for n, m in items})
     runs, ss, x0_mode = _simulate_all(model, data, x0)
     was_list = isinstance(data, (list, tuple)) or len(runs) > 1  # a log with gaps gives one run per segment
     measured, simulated, fits, x0s = [], [], [], []
@@ -439,12 +515,26 @@ class ResidualTestResult:
                          f"{int(self.autocorr_outside[i]):2d}/{self.lags} lags outside  "
                          f"{'pass' if self.whiteness_passed[i] else 'FAIL'}")
         lines.append("  independence of past inputs (cross-correlation; tests the dynamics G):")
+        disagree = False
         for i, nm in enumerate(self.outputs):
             for j, inp in enumerate(self.inputs):
+                n_out = int(self.crosscorr_outside[i, j])
+                ok = bool(self.independence_passed[i, j])
+                flag = ""
+                if (n_out == 0) != ok:
+                    flag = "  *"
+                    disagree = True
                 lines.append(f"    {nm:<{w}} <- {inp:<{w}}  chi2 = {self.independence_stat[i, j]:9.2f}  "
                              f"p = {self.independence_pvalue[i, j]:.3g}  "
-                             f"{int(self.crosscorr_outside[i, j]):2d}/{self.lags + 1} lags outside  "
-                             f"{'pass' if self.independence_passed[i, j] else 'FAIL'}")
+                             f"{n_out:2d}/{self.lags + 1} lags outside  {'pass' if ok else 'FAIL'}{flag}")
+        p_min = 1.0 - self.level
+        lines.append(f"  verdicts: each test passes when its p-value is >= {p_min:.3g}; the lags outside the bands are "
+                     "a per-lag visual check.")
+        if disagree:
+            lines.append("  * the joint chi2 test and the per-lag count disagree: the chi2 test (on the residual and "
+                         "input whitened by the residual's AR model, all lags together) decides; the per-lag bands "
+                         "test each raw correlation alone, so many small correlations can fail jointly with none "
+                         "outside its band, and one lag outside its band can be within chance for the joint test")
         return "\n".join(lines)
 
     def __repr__(self) -> str:

@@ -466,3 +466,34 @@ def test_property_residual_statistics_are_unit_free(seed, ky, ku):
     b = sysid.residual_tests(Gk, d.replace(y=ky * d.y, u=ku * d.u), lags=10)
     for attr in ("autocorr", "crosscorr", "crosscorr_band", "whiteness_stat", "independence_stat"):
         np.testing.assert_allclose(getattr(b, attr), getattr(a, attr), rtol=1e-6, atol=1e-9)
+
+
+def test_compare_several_models_side_by_side():
+    rng = np.random.default_rng(0)
+    G = control.tf([0.2], [1.0, -0.8], 1.0)
+    u = np.sign(rng.standard_normal((400, 1)))
+    y = sysid._lti.simulate(G, u) + 0.01 * rng.standard_normal((400, 1))
+    d = sysid.IOData(y=y, u=u, dt=1.0)
+    worse = control.tf([0.25], [1.0, -0.8], 1.0)
+    cs = sysid.compare({"true": G, "gain +25 %": worse}, d)
+    assert isinstance(cs, sysid.CompareSet)
+    single = sysid.compare(worse, d)
+    assert cs.fit_percent.loc["gain +25 %"].iloc[0] == pytest.approx(single.fit_percent[0])
+    assert cs.fit_percent.loc["true"].iloc[0] > cs.fit_percent.loc["gain +25 %"].iloc[0]
+    assert "true" in cs.summary() and set(cs.to_dataframe()["model"]) == {"true", "gain +25 %"}
+    assert len(sysid.compare([G, worse], d).results) == 2
+    with pytest.raises(ValueError, match="at least one model"):
+        sysid.compare([], d)
+
+
+def test_residual_summary_explains_which_test_decides():
+    rng = np.random.default_rng(1)
+    u = np.sign(rng.standard_normal((600, 1)))
+    G = control.tf([0.2], [1.0, -0.8], 1.0)
+    y = sysid._lti.simulate(control.tf([0.2, 0.05], [1.0, -0.8], 1.0), u) + 0.01 * rng.standard_normal((600, 1))
+    res = sysid.residual_tests(G, sysid.IOData(y=y, u=u, dt=1.0))
+    text = res.summary()
+    assert "each test passes when its p-value is >=" in text
+    disagree = any((int(res.crosscorr_outside[i, j]) == 0) != bool(res.independence_passed[i, j])
+                   for i in range(len(res.outputs)) for j in range(len(res.inputs)))
+    assert ("chi2 test (on the residual and input whitened" in text) == disagree

@@ -1,4 +1,5 @@
-"""``sysid validate MODEL.json DATA.csv``: simulation fit and residual tests of a saved model on a plant log.
+"""``sysid validate MODEL.json [MODEL2.json ...] DATA.csv``: simulation fit and residual tests of saved models on a
+plant log (several models are also compared side by side).
 
 The model file (:func:`sysid.save_model`) is in physical units; the log is read with :func:`sysid.read_csv`.  By
 default the columns are the model's own input and output names; ``--inputs``/``--outputs`` name other columns, in
@@ -21,7 +22,8 @@ __all__ = ["register"]
 def register(subparsers) -> None:
     p = subparsers.add_parser("validate", help="fit and residual tests of a saved model on a data log",
                               description=__doc__.split("\n\n")[0])
-    p.add_argument("model", help="model file written by sysid (sysid.model/1 JSON)")
+    p.add_argument("models", nargs="+", metavar="model",
+                   help="model file(s) written by sysid (sysid.model/1 JSON); several are compared side by side")
     add_data_args(p, positional="data", required_channels=False)
     p.add_argument("--detrend", choices=["means", "offsets", "none"], default="means",
                    help="remove each channel's mean (default), the model file's operating point, or nothing")
@@ -47,16 +49,25 @@ def _prepare(args):
 
     model, info = load_model(args.model, as_ss=True, info=True)
     m_in, m_out = list(model.input_labels), list(model.output_labels)
-    user_in, user_out = split_names(args.inputs), split_names(args.outputs)
+    user_in, user_out = split_names(args.user_inputs), split_names(args.user_outputs)
     for arg, given, names in (("--inputs", user_in, m_in), ("--outputs", user_out, m_out)):
         if given is not None and len(given) != len(names):
             raise ValueError(f"{arg} must name {len(names)} columns (the model's {names!r}, in that order), got "
                              f"{len(given)}: {given!r}")
     args.inputs = ",".join(user_in or m_in)
     args.outputs = ",".join(user_out or m_out)
+    args.dt = args.user_dt
     if args.time is None and args.dt is None and is_discrete(model):
         args.dt = float(model.dt)
-    data = load_data(args)
+    from .._errors import DataError
+
+    try:
+        data = load_data(args)
+    except DataError as exc:
+        raise DataError(f"model file {args.model} and log {args.data} do not match: {exc}") from None
+    if is_discrete(model) and model.dt is not True and abs(float(model.dt) - data.dt) > 1e-9 * data.dt:
+        raise ValueError(f"model file {args.model} is sampled at dt = {float(model.dt):g} s but the log {args.data} "
+                         f"has dt = {data.dt:g} s; resample the log (--resample) or refit the model")
     data = data.replace(inputs=m_in, outputs=m_out)  # user columns map to the model's channels by position
     if args.detrend == "means":
         from .._preprocess import remove_means
@@ -101,28 +112,43 @@ def run(args) -> int:
     for out in (report_path, args.plot):  # refuse before the work, not after it
         if out and not args.force and Path(out).exists():
             raise FileExistsError(f"output {out!r} exists; pass --force to overwrite it")
-    ss, data, info = _prepare(args)
-    cmp = compare(ss, data, x0=args.x0)
-    res = residual_tests(ss, data, lags=args.lags, level=args.level, x0=args.x0)
-    print(f"model {args.model} on {args.data}: {data.n_samples} samples, dt = {data.dt:g} s, detrend: "
-          f"{args.detrend}{', prefiltered' if args.prefilter else ''}")
-    print(cmp.summary())
-    print(res.summary())
-    if report_path:
-        report = {
-            "model": str(args.model), "data": str(args.data), "n_samples": data.n_samples, "dt": data.dt,
+    args.user_inputs, args.user_outputs, args.user_dt = args.inputs, args.outputs, args.dt
+    reports, compared = [], {}
+    for path in args.models:
+        args.model = path
+        ss, data, info = _prepare(args)
+        cmp = compare(ss, data, x0=args.x0)
+        res = residual_tests(ss, data, lags=args.lags, level=args.level, x0=args.x0)
+        print(f"model {path} on {args.data}: {data.n_samples} samples, dt = {data.dt:g} s, detrend: "
+              f"{args.detrend}{', prefiltered' if args.prefilter else ''}", flush=True)
+        print(cmp.summary())
+        print(res.summary(), flush=True)
+        compared[str(path)] = cmp
+        reports.append({
+            "model": str(path), "data": str(args.data), "n_samples": data.n_samples, "dt": data.dt,
             "detrend": args.detrend, "prefilter": bool(args.prefilter), "x0": args.x0,
             "io_delay": info["io_delay"],
             "fit_percent": dict(zip(cmp.outputs, cmp.fit_percent)),
             "rmse": dict(zip(cmp.outputs, cmp.rmse)),
             "residual_tests": {"lags": res.lags, "level": res.level, "passed": res.passed,
                                "tests": res.to_dataframe().to_dict(orient="records")},
-        }
+        })
+    if len(compared) > 1:
+        from .._validation import CompareSet
+
+        print(CompareSet(compared).summary())
+    if report_path:
+        report = reports[0] if len(reports) == 1 else {"data": str(args.data), "models": reports}
         write_json_output(report_path, jsonable(report), force=args.force)
     if args.plot:
         import matplotlib
 
         matplotlib.use("Agg")
-        axes = cmp.plot(time_unit=args.time_unit)
-        save_figure(axes[0].figure, args.plot, force=args.force)
+        if len(compared) == 1:
+            axes = next(iter(compared.values())).plot(time_unit=args.time_unit)
+        else:
+            from .._validation import CompareSet
+
+            axes = CompareSet(compared).plot(time_unit=args.time_unit)
+        save_figure(np.atleast_1d(axes)[0].figure, args.plot, force=args.force)
     return 0
