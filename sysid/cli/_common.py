@@ -197,6 +197,10 @@ def run_selection(args, raw, data, orders, delays, feedthrough, *, n_repeat: int
 
     val = load_validation(args, raw, data) if args.validation else None
     criterion = "validation" if val is not None and args.criterion == "holdout" else args.criterion
+    where = {"holdout": "the held-out last third of the log", "cv": "cross-validation folds",
+             "validation": "the validation log"}.get(criterion, f"the {criterion} criterion")
+    print(f"choosing structure and order on {where} ({data.n_samples} samples, {data.n_inputs} inputs, "
+          f"{data.n_outputs} outputs) ...", flush=True)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return select_order(data, orders, criterion=criterion, structure=args.structure, validation=val,
