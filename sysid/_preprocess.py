@@ -150,6 +150,8 @@ class DelayEstimate:
         for a, o in enumerate(self.outputs):
             for b, i in enumerate(self.inputs):
                 lines.append(f"  {i} -> {o}: {self.delays[a, b]} samples ({self.seconds[a, b]:g} s)")
+        rows = ";".join(",".join(str(int(v)) for v in r) for r in np.asarray(self.delays))
+        lines.append(f"  as a delay matrix (outputs x inputs, samples) for sysid fit/preprocess: --delays \"{rows}\"")
         return "\n".join(lines)
 
     __str__ = summary

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._common import (add_data_args, add_output_args, load_data, parse_floats, refuse_existing,
+from ._common import (add_data_args, add_output_args, load_data, parse_delays, parse_floats, refuse_existing,
                       write_json_output)
 
 
@@ -15,7 +15,9 @@ def register(sub) -> None:
     p = sub.add_parser("preprocess", help="clean and filter a log, write a CSV",
                        description="Read a plant log, apply preprocessing steps, write the cleaned CSV.")
     add_data_args(p)
-    p.add_argument("--shift", help="delays in samples: one number, or n_outputs*n_inputs numbers row by row")
+    p.add_argument("--shift", "--delays", dest="shift",
+                   help="delays in samples: one number, one per input (d1,d2), or an outputs x inputs matrix with "
+                        "rows separated by ';' (d11,d12;d21,d22), as sysid fit --delays")
     p.add_argument("--estimate-delays", action="store_true", help="estimate the delays and shift by them")
     p.add_argument("--detrend", choices=["none", "constant", "linear"], default="constant",
                    help="trend removed (default: constant, i.e. the means)")
@@ -45,8 +47,17 @@ def run(args) -> int:
         print(est.summary())
         data = pp.shift(data, est.delays)
     elif args.shift:
-        vals = parse_floats(args.shift, "--shift")
-        d = vals[0] if len(vals) == 1 else np.reshape(vals, (data.n_outputs, data.n_inputs))
+        d = np.asarray(parse_delays(args.shift), int)
+        if d.ndim == 1 and d.size == data.n_outputs * data.n_inputs and d.size != data.n_inputs:
+            d = d.reshape(data.n_outputs, data.n_inputs)          # n_outputs * n_inputs values, row by row
+        if d.ndim == 1:
+            if d.size != data.n_inputs:
+                raise ValueError(f"--shift: give one delay, one per input ({data.n_inputs}) or an outputs x inputs "
+                                 f"matrix ({data.n_outputs}x{data.n_inputs}), got {d.size} values")
+            d = np.tile(d, (data.n_outputs, 1))
+        if d.shape not in ((), (data.n_outputs, data.n_inputs)):
+            raise ValueError(f"--shift: the delay matrix must be {data.n_outputs}x{data.n_inputs} (outputs x "
+                             f"inputs), got {d.shape[0]}x{d.shape[1]}")
         data = pp.shift(data, d)
     if args.detrend != "none":
         data = pp.detrend(data, kind=args.detrend)
