@@ -12,6 +12,14 @@ controller achievable under the specifications, then the PI controller that beha
   where the PI structure can meet it, otherwise direct certification and refinement on the closed-loop criteria.
 * :func:`check` -> :class:`CheckResult` -- one report of a closed loop: poles and a multivariable argument check,
   set-point steps, ISE, peak |u|, ``sigma_max(T) |l|`` on a dense grid, sensitivity peaks, largest delay tolerated.
+* :func:`design_grids` -> :class:`DesignGrids` -- the default grids (set-point steps, design and fit frequencies,
+  dense check, Youla basis range, decay guard), derived from the plant's time scales: its slowest and fastest poles,
+  its dead time, the frequency where the uncertainty bound reaches 1, and ``pi / dt`` for a sampled plant
+  (``docs/method.md`` §12.2, §13.1).  :data:`PAPER_TABLE1` holds the column study's Table 1 values instead; every
+  function takes ``preset="paper"`` for them.
+
+Plants may be SISO or MIMO, transfer functions or state space, continuous or sampled (a sampled plant is replaced by
+its exact continuous-time equivalent, the inverse of the zero-order hold); controllers are continuous-time.
 
 Units (``docs/method.md`` §1, convention B): plant and controllers are passed and returned in the same (physical) units;
 with ``scaling=(L, R)`` (paper eq. 18, :func:`sysid.paper.scaling`) every specification and every reported number
@@ -20,8 +28,9 @@ refers to the scaled loop ``Gs = L G R``, ``Ks = R^-1 K L^-1``.  Without a scali
 from __future__ import annotations
 
 from ._check import CheckResult, check, nyquist_count
+from ._grids import PAPER_TABLE1, DesignGrids, design_grids, plant_time_scales
 from ._qparam import QBasis, QParamResult, qparam_design
 from ._pi import PIResult, pi_statespace, reduce_pi
 
 __all__ = ["qparam_design", "QParamResult", "QBasis", "reduce_pi", "PIResult", "pi_statespace", "check",
-           "CheckResult", "nyquist_count"]
+           "CheckResult", "nyquist_count", "design_grids", "plant_time_scales", "DesignGrids", "PAPER_TABLE1"]

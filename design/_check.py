@@ -5,6 +5,7 @@ are always compared "evaluated the same way".
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -15,14 +16,19 @@ from sysid._lti import freqresp
 from sysid._util import check_nonnegative, check_positive
 from sysid._delay import delay_weight
 
-from ._lti import (DENSE_OMEGA, as_weight, check_continuous_model, check_omega, check_scaling, check_time_grid,
-                   closed_loop, closed_loop_steps, coupling_matrix, loop_freq, scale_controller, scale_plant,
-                   sigma_max)
+from ._grids import resolve_grids
+from ._lti import (as_weight, check_continuous_model, check_omega, check_plant, check_scaling, check_time_grid,
+                   closed_loop, closed_loop_steps, coupling_matrix, extend_grid, loop_freq, scale_controller,
+                   scale_plant, sigma_max)
 
 __all__ = ["check", "CheckResult", "nyquist_count"]
 
-#: reference-check time grid (column_paper_numbers.json "how": 0..30000 s on 30001 points)
+#: reference-check time grid of the column study (column_paper_numbers.json "how": 0..30000 s on 30001 points);
+#: the default grid derives from the plant (``preset="paper"`` gives this one)
 DEFAULT_T = (30000.0, 30001)
+
+#: times the robust-stability grid is extended (by 2 decades each) when the largest sigma(T)|l| is at one end
+MAX_GRID_EXTENSIONS = 3
 
 
 @dataclass(eq=False)
@@ -57,6 +63,11 @@ class CheckResult:
         ``max_w sigma_max(S)``, ``max_w sigma_max(T)`` (and ``omega_peak_S``, ``omega_peak_T``).
     delay_tolerated : float or None
         Largest ``theta_max`` [s] for which Lundström's 3rd-order delay weight alone keeps ``rs_index < 1``.
+    rs_at_grid_edge : bool
+        The largest ``sigma_max(T)|l|`` lies at an end of the frequency grid even after extending it (or at
+        ``pi / dt`` of a sampled plant): the true maximum may be larger (see :attr:`notes`).
+    notes : list of str
+        What the user should know about the figures (grid extended, maximum at a grid end, ...).
     """
 
     stable: bool
@@ -85,6 +96,8 @@ class CheckResult:
     units: str
     name: str = "controller"
     extra: dict = field(default_factory=dict)
+    rs_at_grid_edge: bool = False
+    notes: list = field(default_factory=list)
 
     def as_dict(self) -> dict:
         """The scalar figures as a plain dict (JSON-ready)."""
@@ -102,6 +115,7 @@ class CheckResult:
             "delay_tolerated": None if self.delay_tolerated is None else float(self.delay_tolerated),
             "t_final": float(self.t[-1]), "n_t": int(self.t.size),
             "omega_range": [float(self.omega[0]), float(self.omega[-1])], "n_omega": int(self.omega.size),
+            "rs_at_grid_edge": bool(self.rs_at_grid_edge), "notes": list(self.notes),
         }
 
     def summary(self) -> str:
@@ -123,6 +137,8 @@ class CheckResult:
                          f"{self.omega.size} points [{self.omega[0]:.3g}, {self.omega[-1]:.3g}] rad/s")
         if self.delay_tolerated is not None:
             lines.append(f"  largest delay tolerated (Lundström 3rd-order weight alone): {d['delay_tolerated']:.4g} s")
+        for n in self.notes:
+            lines.append(f"  note: {n}")
         return "\n".join(lines)
 
     def to_dataframe(self) -> pd.DataFrame:
@@ -235,9 +251,16 @@ def nyquist_count(G, K, poles_cl=None, *, points_per_decade: int = 100) -> int:
     return int(r)
 
 
-def _delay_tolerated(sigma_T, omega, *, lo=1e-3, hi=1e6) -> float:
-    """Largest theta with ``max sigma_T |w_theta| < 1`` (Lundström 3rd-order weight), by bisection in log theta."""
+def _delay_tolerated(sigma_T, omega, *, lo=None, hi=None) -> float:
+    """Largest theta with ``max sigma_T |w_theta| < 1`` (Lundström 3rd-order weight), by bisection in log theta.
+
+    The bracket follows the grid: ``[1e-2 / omega_max, 1e1 / omega_min]`` s (at least [1e-3, 1e6] s), beyond which
+    the weight is flat on the whole grid.
+    """
     w1 = delay_weight(1.0, 3)   # w(s; theta) = w(s theta; 1) for a pure delay (r_k = 0)
+    omega = np.asarray(omega, dtype=float)
+    lo = min(1e-3, 1e-2 / omega[-1]) if lo is None else lo
+    hi = max(1e6, 1e1 / omega[0]) if hi is None else hi
 
     def f(theta):
         return float(np.max(sigma_T * np.abs(freqresp(w1, omega * theta)[:, 0, 0])))
@@ -256,8 +279,63 @@ def _delay_tolerated(sigma_T, omega, *, lo=1e-3, hi=1e6) -> float:
     return float(np.exp(a))
 
 
+def loop_sigmas(Gs, Ks, omega):
+    """``(sigma_max(T), sigma_max(S))`` of the loop on *omega*."""
+    S, T, _ = loop_freq(freqresp(Gs, omega), freqresp(Ks, omega))
+    return sigma_max(T), sigma_max(S)
+
+
+def cover_rs_peak(Gs, Ks, weight, omega, *, omega_limit=None, max_extensions=MAX_GRID_EXTENSIONS):
+    """``sigma_max(T)``, ``sigma_max(S)`` and ``|l|`` on *omega*, extended where the largest ``sigma_max(T)|l|`` is
+    at an end of the grid (2 decades at a time, at most *max_extensions* times, never above *omega_limit*).
+
+    Returns ``(omega, sT, sS, wmag, at_edge, notes)``; ``at_edge`` is True when the largest value is still at an
+    end of the (extended) grid.
+    """
+    omega = np.asarray(omega, dtype=float)
+    sT, sS = loop_sigmas(Gs, Ks, omega)
+    if weight is None:
+        return omega, sT, sS, None, False, []
+    wmag = weight(omega)
+    extended = False
+    capped = False
+    for _ in range(max_extensions):
+        v = sT * wmag
+        k = int(np.argmax(v))
+        if omega.size < 3 or 0 < k < omega.size - 1:
+            break
+        side = "low" if k == 0 else "high"
+        new, n = extend_grid(omega, side, limit=omega_limit)
+        if n == 0:
+            capped = True
+            break
+        part = new[:n] if side == "low" else new[-n:]
+        pT, pS = loop_sigmas(Gs, Ks, part)
+        pw = weight(part)
+        if side == "low":
+            sT, sS, wmag = np.concatenate([pT, sT]), np.concatenate([pS, sS]), np.concatenate([pw, wmag])
+        else:
+            sT, sS, wmag = np.concatenate([sT, pT]), np.concatenate([sS, pS]), np.concatenate([wmag, pw])
+        omega = new
+        extended = True
+    v = sT * wmag
+    k = int(np.argmax(v))
+    notes = []
+    at_edge = omega.size > 1 and k in (0, omega.size - 1)
+    if at_edge:
+        end = "lower" if k == 0 else "upper"
+        why = (" (pi/dt of the sampled plant: the model says nothing beyond it)" if capped or (
+            omega_limit is not None and k == omega.size - 1 and omega[-1] >= omega_limit * (1 - 1e-9)) else "")
+        notes.append(f"the largest sigma(T)|l| = {v[k]:.4g} lies at the {end} end of the frequency grid, "
+                     f"{omega[k]:.3g} rad/s{why}; it may be larger beyond (pass a wider omega)")
+    elif extended:
+        notes.append(f"frequency grid extended to [{omega[0]:.3g}, {omega[-1]:.3g}] rad/s ({omega.size} points) "
+                     f"so that it contains the largest sigma(T)|l|")
+    return omega, sT, sS, wmag, at_edge, notes
+
+
 def evaluate_loop(Gs, Ks, *, weight=None, t=None, omega=None, coupling_weight=0.5, name="controller",
-                  units="as given", delay_margin=True, nyquist=True) -> CheckResult:
+                  units="as given", delay_margin=True, nyquist=True, omega_limit=None, warn=True) -> CheckResult:
     """Core of :func:`check` on an already scaled loop (``Gs``, ``Ks`` StateSpace)."""
     t, _ = check_time_grid(t)
     A = closed_loop(Gs, Ks)[0]
@@ -266,51 +344,62 @@ def evaluate_loop(Gs, Ks, *, weight=None, t=None, omega=None, coupling_weight=0.
     sa = float(poles.real.max()) if poles.size else -np.inf
     ncount = nyquist_count(Gs, Ks, poles) if nyquist else -1
     stable = bool(sa < 0 and (ncount == 0 or not nyquist))
-    y, u, e = closed_loop_steps(Gs, Ks, t)
-    c = coupling_matrix(y.shape[1], coupling_weight)
-    ise_m = np.trapezoid(e ** 2, t, axis=0)
+    with np.errstate(over="ignore", invalid="ignore"):      # an unstable loop's steps grow without bound
+        y, u, e = closed_loop_steps(Gs, Ks, t)
+        c = coupling_matrix(y.shape[1], coupling_weight)
+        ise_m = np.trapezoid(e ** 2, t, axis=0)
     ise = float(np.sum(c * ise_m))
     u_peak = float(np.max(np.abs(u)))
-    Gf = freqresp(Gs, omega)
-    Kf = freqresp(Ks, omega)
-    S, T, _ = loop_freq(Gf, Kf)
-    sT = sigma_max(T)
-    sS = sigma_max(S)
-    wmag = rs = wrs = None
+    omega, sT, sS, wmag, at_edge, notes = cover_rs_peak(Gs, Ks, weight, omega, omega_limit=omega_limit)
+    rs = wrs = None
     if weight is not None:
-        wmag = weight(omega)
         v = sT * wmag
         k = int(np.argmax(v))
         rs, wrs = float(v[k]), float(omega[k])
+        if at_edge and warn:
+            warnings.warn(f"{name}: {notes[-1]}", RuntimeWarning, stacklevel=3)
     dtol = _delay_tolerated(sT, omega) if (delay_margin and stable) else None
     kS, kT = int(np.argmax(sS)), int(np.argmax(sT))
     return CheckResult(stable=stable, poles=poles, spectral_abscissa=sa, n_unstable_nyquist=ncount, t=t, y=y, u=u,
                        e=e, u_peak=u_peak, ise=ise, ise_matrix=ise_m, coupling_weight=float(coupling_weight),
                        omega=omega, sigma_T=sT, sigma_S=sS, weight_mag=wmag, rs_index=rs, omega_rs=wrs,
                        peak_S=float(sS[kS]), omega_peak_S=float(omega[kS]), peak_T=float(sT[kT]),
-                       omega_peak_T=float(omega[kT]), delay_tolerated=dtol, units=units, name=name)
+                       omega_peak_T=float(omega[kT]), delay_tolerated=dtol, units=units, name=name,
+                       rs_at_grid_edge=bool(at_edge), notes=notes)
 
 
 def check(plant, controller, weight=None, *, scaling=None, time_grid=None, omega=None, coupling_weight=0.5,
-          name=None) -> CheckResult:
+          name=None, preset=None) -> CheckResult:
     """Closed-loop report of *controller* on *plant*: stability, set-point steps, ISE, peak |u|, robustness.
 
     Parameters
     ----------
-    plant, controller : control.StateSpace or control.TransferFunction
-        Continuous-time models in the *same* units; the loop is ``u = K (r - y)``.
+    plant : control.StateSpace or control.TransferFunction
+        SISO or MIMO, continuous time or sampled (a sampled plant is replaced by its exact continuous-time
+        equivalent, the inverse of the zero-order hold, and the frequency grid stops at ``pi / dt``).
+    controller : control.StateSpace or control.TransferFunction
+        Continuous-time controller in the *same* units as *plant*; the loop is ``u = K (r - y)``.
     weight : None, SISO python-control model, FrequencyResponseData or (omega, magnitude)
         Output-multiplicative uncertainty bound ``l_Delta``; gives :attr:`CheckResult.rs_index`.
     scaling : (L, R) or None
-        Paper eq. (18): ``ys = L y``, ``us = R^-1 u``.  With a scaling the loop is evaluated on
-        ``Gs = L G R``, ``Ks = R^-1 K L^-1`` (``docs/method.md`` §1, convention B: *plant* and *controller* printed
-        unscaled, specifications on the scaled loop); None evaluates the loop as given.
+        Paper eq. (18): ``ys = L y``, ``us = R^-1 u``, with ``L`` n_y x n_y and ``R`` n_u x n_u (other dimensions are
+        an error).  With a scaling the loop is evaluated on ``Gs = L G R``, ``Ks = R^-1 K L^-1`` (``docs/method.md``
+        §1, convention B: *plant* and *controller* printed unscaled, specifications on the scaled loop); None
+        evaluates the loop as given.
     time_grid : array, optional
-        Uniform grid from 0 [s] for the unit set-point steps; default 0..30000 s on 30001 points.
+        Uniform grid from 0 [s] for the unit set-point steps.  Default: from the plant's time scales (ten slowest
+        time constants plus the dead time, step a fiftieth of the fastest; :func:`design.design_grids`), or
+        0..30000 s on 30001 points with ``preset="paper"``.
     omega : array, optional
-        Dense frequency grid [rad/s]; default 2000 log-spaced points on [1e-6, 10].
+        Dense frequency grid [rad/s].  Default: 1000 times below and above the plant's band, or 2000 points on
+        [1e-6, 10] with ``preset="paper"``.  If the largest ``sigma_max(T)|l|`` falls on an end of the grid, the
+        grid is extended there (2 decades at a time, up to 3 times); if it is still at the end, the result says
+        so (:attr:`CheckResult.rs_at_grid_edge`, a note and a ``RuntimeWarning``).
     coupling_weight : float
         Weight of the off-diagonal (coupling) squared errors in the ISE (paper section 4.4: 1/2).
+    preset : None, "plant", "paper" or design.DesignGrids
+        Where the default grids come from (``docs/method.md`` §13.4): the plant and the weight (default), the
+        column study's Table 1, or given grids.
 
     Returns
     -------
@@ -331,20 +420,25 @@ def check(plant, controller, weight=None, *, scaling=None, time_grid=None, omega
     --------
     >>> import numpy as np, sysid, design
     >>> r = design.check(sysid.paper.plant(), sysid.paper.pi_controller(), sysid.delay_weight(170, 3),
-    ...                  scaling=sysid.paper.scaling(), time_grid=np.linspace(0, 30000, 3001))
+    ...                  scaling=sysid.paper.scaling(), time_grid=np.linspace(0, 30000, 3001), preset="paper")
     >>> r.stable, round(r.rs_index, 2)
     (True, 0.68)
     """
-    G = check_continuous_model("plant", plant)
+    G, dt = check_plant("plant", plant)
     K = check_continuous_model("controller", controller)
     if K.ninputs != G.noutputs or K.noutputs != G.ninputs:
         raise ValueError(f"controller must be {G.ninputs}x{G.noutputs} (plant inputs x plant outputs) for "
                          f"the loop u = K (r - y), got {K.noutputs}x{K.ninputs}")
     L, R = check_scaling(scaling, G.noutputs, G.ninputs)
     cw = check_nonnegative("coupling_weight", coupling_weight)
-    t = np.linspace(0.0, DEFAULT_T[0], DEFAULT_T[1]) if time_grid is None else time_grid
-    omega = check_omega("omega", omega, DENSE_OMEGA)
+    W = as_weight(weight)
+    grids = None
+    if time_grid is None or omega is None:
+        grids = resolve_grids(preset, plant, W)
+    t = grids.check_time_grid() if time_grid is None else time_grid
+    omega = grids.dense_omega() if omega is None else check_omega("omega", omega, None)
+    limit = (None if grids is None else grids.omega_limit) if dt is None else np.pi / dt
     units = "as given" if scaling is None else "scaled loop Gs = L G R, Ks = R^-1 K L^-1 (eq. 18)"
-    return evaluate_loop(scale_plant(G, L, R), scale_controller(K, L, R), weight=as_weight(weight), t=t,
-                         omega=omega, coupling_weight=cw, units=units,
+    return evaluate_loop(scale_plant(G, L, R), scale_controller(K, L, R), weight=W, t=t,
+                         omega=omega, coupling_weight=cw, units=units, omega_limit=limit,
                          name=name or getattr(controller, "name", None) or "controller")

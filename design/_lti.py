@@ -20,7 +20,8 @@ from sysid._util import check_finite_array, describe
 
 __all__: list[str] = []   # private helpers; the public names live in the other modules
 
-#: default dense grid of the robust-stability check: 2000 log-spaced points on [1e-6, 10] rad/s
+#: the column study's dense grid of the robust-stability check (Table 1 preset): 2000 points on [1e-6, 10] rad/s;
+#: the default grids derive from the plant (``design._grids``)
 DENSE_OMEGA = (1e-6, 10.0, 2000)
 
 
@@ -37,6 +38,48 @@ def check_continuous_model(name: str, sys, *, square: bool = False) -> control.S
     if square and ss.ninputs != ss.noutputs:
         raise ValueError(f"{name} must be square, got {ss.noutputs} outputs x {ss.ninputs} inputs")
     return ss
+
+
+def check_plant(name: str, sys, *, square: bool = False):
+    """The plant as a continuous-time float ``StateSpace`` and its sample time: ``(G, dt)``.
+
+    A continuous model is checked and returned (``dt = None``).  A sampled model is replaced by its exact
+    continuous-time equivalent (inverse of the zero-order hold, ``docs/method.md`` §1.1), which the design and the
+    checks work on; ``dt`` is returned so that the frequency grids stop at ``pi / dt``.  A sampled model without
+    such an equivalent (poles at ``z = 0``, e.g. dead-time samples, or on the negative real axis) is refused.
+    """
+    if not isinstance(sys, (control.StateSpace, control.TransferFunction)):
+        raise TypeError(f"{name} must be a python-control StateSpace or TransferFunction, got {describe(sys)}")
+    if not is_discrete(sys):
+        return check_continuous_model(name, sys, square=square), None
+    if sys.dt is True:
+        raise ValueError(f"{name} has an unspecified sample time (dt=True); give it a numeric dt")
+    dt = float(sys.dt)
+    ss = as_statespace(sys)
+    A = np.asarray(ss.A, dtype=float)
+    ev = np.linalg.eigvals(A) if A.size else np.zeros(0)
+    bad = ev[(np.abs(ev.imag) <= 1e-9 * np.maximum(1.0, np.abs(ev))) & (ev.real <= 1e-12)]
+    if bad.size:
+        raise ValueError(f"{name} is a sampled model (dt = {dt:g} s) with {bad.size} pole(s) at z = 0 or on the "
+                         f"negative real axis (e.g. dead-time samples), so it has no continuous-time equivalent; "
+                         f"the design works in continuous time: reduce it to a continuous model first "
+                         f"(sysid.reduce_model, or 'sysid reduce')")
+    # exact inverse of the ZOH: [[Ac, Bc], [0, 0]] = logm([[Ad, Bd], [0, I]]) / dt (Franklin, Powell & Workman
+    # 1998, §6.3); C and D are unchanged
+    Bd = np.asarray(ss.B, dtype=float)
+    n, m = Bd.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:], M[n:, n:] = A, Bd, np.eye(m)
+    Lm = scipy.linalg.logm(M) / dt
+    if np.iscomplexobj(Lm):
+        if np.max(np.abs(Lm.imag)) > 1e-8 * max(1.0, np.max(np.abs(Lm.real))):
+            raise ValueError(f"{name} is a sampled model (dt = {dt:g} s) whose matrix logarithm is not real, so it has "
+                             f"no continuous-time equivalent; reduce it to a continuous model first "
+                             f"(sysid.reduce_model, or 'sysid reduce')")
+        Lm = Lm.real
+    Gc = control.ss(Lm[:n, :n], Lm[:n, n:], np.asarray(ss.C, dtype=float), np.asarray(ss.D, dtype=float),
+                    inputs=list(ss.input_labels), outputs=list(ss.output_labels))
+    return check_continuous_model(name, Gc, square=square), dt
 
 
 def entrywise_statespace(sys) -> control.StateSpace:
@@ -61,8 +104,27 @@ def to_statespace(sys) -> control.StateSpace:
     return control.ss(ss.A, ss.B, ss.C, ss.D, inputs=list(sys.input_labels), outputs=list(sys.output_labels))
 
 
+def _one_scaling(label: str, M, n: int, what: str) -> np.ndarray:
+    M = check_finite_array(f"scaling {label}", M)
+    if M.ndim == 0:
+        M = M.reshape(1, 1)
+    elif M.ndim == 1:
+        M = np.diag(M)
+    if M.shape != (n, n):
+        raise ValueError(f"scaling {label} must be {n}x{n} (or a vector of {n} diagonal entries), one row and column "
+                         f"per plant {what} (the plant has {n} {what}{'s' if n != 1 else ''}), got shape "
+                         f"{tuple(M.shape)}")
+    if np.linalg.cond(M) > 1e12:
+        raise ValueError(f"scaling {label} must be invertible, got condition number {np.linalg.cond(M):.3g}")
+    return M
+
+
 def check_scaling(scaling, n_y: int, n_u: int):
-    """``(L, R)`` as float arrays (``None`` -> identities); L is ``n_y x n_y``, R is ``n_u x n_u``, both invertible."""
+    """``(L, R)`` as float arrays (``None`` -> identities); L is ``n_y x n_y``, R is ``n_u x n_u``, both invertible.
+
+    A vector is read as the diagonal, a scalar as a 1x1 matrix.  A scaling of other dimensions is an error: it
+    is never broadcast or truncated.
+    """
     if scaling is None:
         return np.eye(n_y), np.eye(n_u)
     try:
@@ -70,20 +132,7 @@ def check_scaling(scaling, n_y: int, n_u: int):
     except (TypeError, ValueError):
         raise TypeError(f"scaling must be a pair (L, R) of matrices (eq. 18: ys = L y, us = R^-1 u), "
                         f"got {describe(scaling)}") from None
-    L = check_finite_array("scaling L", L)
-    R = check_finite_array("scaling R", R)
-    if L.ndim == 1:
-        L = np.diag(L)
-    if R.ndim == 1:
-        R = np.diag(R)
-    if L.shape != (n_y, n_y):
-        raise ValueError(f"scaling L must be {n_y}x{n_y} (plant outputs), got shape {L.shape}")
-    if R.shape != (n_u, n_u):
-        raise ValueError(f"scaling R must be {n_u}x{n_u} (plant inputs), got shape {R.shape}")
-    for M, nm in ((L, "L"), (R, "R")):
-        if np.linalg.cond(M) > 1e12:
-            raise ValueError(f"scaling {nm} must be invertible, got condition number {np.linalg.cond(M):.3g}")
-    return L, R
+    return _one_scaling("L", L, n_y, "output"), _one_scaling("R", R, n_u, "input")
 
 
 def scale_plant(G: control.StateSpace, L, R) -> control.StateSpace:
@@ -91,8 +140,11 @@ def scale_plant(G: control.StateSpace, L, R) -> control.StateSpace:
     return control.ss(G.A, G.B @ R, L @ G.C, L @ G.D @ R)
 
 
-def scale_controller(K: control.StateSpace, L, R) -> control.StateSpace:
-    """``Ks = R^-1 K L^-1``."""
+def scale_controller(K: control.StateSpace, L, R, name: str = "controller") -> control.StateSpace:
+    """``Ks = R^-1 K L^-1``; *K* must map the ``L.shape[0]`` errors to the ``R.shape[0]`` inputs."""
+    if K.ninputs != L.shape[0] or K.noutputs != R.shape[0]:
+        raise ValueError(f"{name} must be {R.shape[0]}x{L.shape[0]} (plant inputs x plant outputs) for the loop "
+                         f"u = K (r - y), got {K.noutputs}x{K.ninputs}")
     Ri = np.linalg.inv(R)
     Li = np.linalg.inv(L)
     return control.ss(K.A, K.B @ Li, Ri @ K.C, Ri @ K.D @ Li)
@@ -334,6 +386,30 @@ def check_omega(name: str, omega, default) -> np.ndarray:
     if w.size < 1 or np.any(w <= 0) or np.any(np.diff(w) <= 0):
         raise ValueError(f"{name} must be a non-empty increasing array of frequencies > 0 rad/s")
     return w
+
+
+def extend_grid(omega, side: str, *, decades: float = 2.0, limit=None):
+    """*omega* (log-spaced) extended by *decades* at its ``"low"`` or ``"high"`` end at the same density.
+
+    Returns ``(new_omega, n_added)``; nothing is added above *limit* (``pi / dt`` of a sampled plant).
+    """
+    w = np.asarray(omega, dtype=float)
+    if w.size < 2:
+        per_dec = 250.0
+    else:
+        per_dec = max((w.size - 1) / max(np.log10(w[-1] / w[0]), 1e-12), 10.0)
+    n = max(int(np.ceil(per_dec * decades)), 1)
+    if side == "low":
+        new = w[0] * 10.0 ** (-decades * np.arange(n, 0, -1) / n)
+        return np.concatenate([new, w]), n
+    hi = w[-1] * 10.0 ** decades
+    if limit is not None:
+        hi = min(hi, float(limit))
+    if hi <= w[-1] * (1 + 1e-12):
+        return w, 0
+    k = max(int(np.ceil(per_dec * np.log10(hi / w[-1]))), 1)
+    new = w[-1] * (hi / w[-1]) ** (np.arange(1, k + 1) / k)
+    return np.concatenate([w, new]), k
 
 
 def spectral_abscissa(A) -> float:

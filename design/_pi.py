@@ -16,11 +16,17 @@ and the 8 parameters are refined on the closed-loop criteria (ISE subject to ``|
 
 Caveat (``docs/method.md`` §13): the PI has integrators at s = 0 while K0 of :func:`design.qparam_design` has
 near-integrators at ``-eps``; the pole-count premise of Enns' lemma then fails, and below ``eps`` the index grows
-without bound.  The index is computed on the fit grid (the paper's 50 points on [1e-4, 0.1] rad/s) and reported also on the dense
-grid [1e-6, 10] rad/s, where the low-frequency growth shows.
+without bound.  The index is computed on the fit grid and reported also on the dense grid, where the low-frequency
+growth shows.
+
+Grids (``docs/method.md`` §13.1): by default the fit grid, the refinement's time grid, the check grids and the decay
+guard follow the plant's time scales (:func:`design.design_grids`), or those of the :class:`design.QParamResult`
+passed as K0; ``preset="paper"`` gives the column study's values (50 points on [1e-4, 0.1] rad/s, 0..30000 s on
+3001 / 30001 points, dense check on [1e-6, 10] rad/s, decay guard 1e-6 rad/s).
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -35,9 +41,9 @@ from sysid._lti import freqresp
 from sysid._util import check_choice, check_nonnegative, check_positive, describe
 
 from ._check import CheckResult, evaluate_loop, loop_units, plot_steps
-from ._lti import (DENSE_OMEGA, as_weight, check_continuous_model, check_omega, check_scaling,
-                   closed_loop, coupling_matrix, foh_matrix, loop_freq, scale_controller, scale_plant, sigma_max,
-                   step_states)
+from ._grids import DesignGrids, resolve_grids
+from ._lti import (as_weight, check_continuous_model, check_omega, check_plant, check_scaling, closed_loop,
+                   coupling_matrix, foh_matrix, loop_freq, scale_controller, scale_plant, sigma_max, step_states)
 from ._lti import check_time_grid as _check_tgrid
 
 __all__ = ["reduce_pi", "PIResult", "pi_statespace"]
@@ -89,6 +95,8 @@ class PIResult:
     check, check_fit, check_K0, reference_check : CheckResult
         :func:`design.check`-style reports (same grids, same units) of the returned PI, of the fit, of K0 and of the
         optional reference controller (e.g. the paper's eq. 22).
+    grids : DesignGrids
+        The grids used (fit frequencies, time grids, dense check, decay guard).
     poles, ise, u_peak, rs_index : shortcuts into :attr:`check`.
     """
 
@@ -117,6 +125,7 @@ class PIResult:
     margin: float
     time: float
     refine_info: dict = field(default_factory=dict)
+    grids: DesignGrids | None = None
 
     @property
     def a(self) -> np.ndarray:
@@ -154,6 +163,7 @@ class PIResult:
             "fit_cost": self.fit_cost, "fit_cost_fit": self.fit_cost_fit, "time": self.time,
             "check": self.check.as_dict(), "check_fit": self.check_fit.as_dict(),
             "refine": self.refine_info,
+            "grids": None if self.grids is None else self.grids.as_dict(),
         }
         if self.check_K0 is not None:
             d["check_K0"] = self.check_K0.as_dict()
@@ -190,6 +200,14 @@ class PIResult:
             lines.append(row(self.reference_check, self.refine_info.get("reference_enns_index")))
         if self.check_K0 is not None:
             lines.append(f"  ISE ratio to K0: {self.check.ise / self.check_K0.ise:.3f}")
+        if self.grids is not None:
+            lines.append(f"  {self.grids.describe()}")
+        seen = set()
+        for c in (self.check_K0, self.check_fit, self.check, self.reference_check):
+            for n in ([] if c is None else c.notes):
+                if (c.name, n) not in seen:
+                    seen.add((c.name, n))
+                    lines.append(f"  note ({c.name}): {n}")
         return "\n".join(lines)
 
     def _premise_line(self) -> str:
@@ -240,26 +258,31 @@ def _unvecF(v, p, q):
 
 def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scaling=None, weight=None,
               u_max=2.0, coupling_weight=0.5, margin=0.02, enns_margin=0.02, enns_omega=None, refine="auto",
-              time_grid=None, check_time_grid=None, dense_omega=None, min_decay=1e-6, reference=None,
-              solver=None, max_refine_iterations=200) -> PIResult:
+              time_grid=None, check_time_grid=None, dense_omega=None, min_decay=None, reference=None,
+              solver=None, max_refine_iterations=200, preset=None) -> PIResult:
     """PI controller ``K_p + K_i/s`` per element approximating K0 in the closed loop (paper eqs. 13-16).
 
     Parameters
     ----------
     plant : python-control model
-        The (stable or not) continuous-time plant the loop is closed around, physical units with *scaling*.
+        The (stable or not) plant the loop is closed around, SISO or MIMO, physical units with *scaling*; a
+        sampled plant is replaced by its continuous-time equivalent (inverse zero-order hold).
     K0 : python-control model or QParamResult
-        The high-order controller (unscaled, same units as *plant*).  A :class:`design.QParamResult` supplies its
-        controller, and its scaling and time grids (design grid, finer check grid) where they are not given.
+        The high-order continuous-time controller (unscaled, same units as *plant*, n_u x n_y).  A
+        :class:`design.QParamResult` supplies its controller, and its scaling and grids (design time grid, finer
+        check grid, design frequencies, dense grid, decay guard) where they are not given.
     omega : array, optional
-        Fit frequencies [rad/s]; default the paper's 50 log-spaced points on [1e-4, 0.1].
+        Fit frequencies [rad/s].  Default: the design frequencies of the grids (*preset*): from the plant,
+        ``[w_lo / 10, 10 w_hi]`` around the band of its poles, dead time and weight crossover
+        (:func:`design.design_grids`); Table 1: the paper's 50 log-spaced points on [1e-4, 0.1].
     weights : {"paper", "none"}
         ``"paper"``: ``Wu = S0 G``, ``Wy = S0`` (eq. 15); ``"none"``: plain ``||K - K0||_F`` fit.
     stability : {"enns", "direct", "none"}
         ``"enns"``: impose ``max sigma(S0 G Delta K) <= 1 - enns_margin`` on the grid when a PI can meet it;
         ``"direct"``: unconstrained fit, stability certified directly; ``"none"``: unconstrained fit, no refinement.
     scaling : (L, R) or None
-        Eq. (18); specifications and reported numbers refer to the scaled loop.
+        Eq. (18), ``L`` n_y x n_y and ``R`` n_u x n_u (other dimensions are an error); specifications and reported
+        numbers refer to the scaled loop.
     weight : optional
         Uncertainty bound ``l_Delta`` for the robust-stability index (see :func:`design.check`).
     u_max, coupling_weight, margin : float
@@ -272,13 +295,24 @@ def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scali
         Refine the 8 parameters on the closed-loop criteria: "auto" when Enns' condition is not met or the fit
         misses a specification (stability, ``u_max``, robust stability).
     time_grid : array, optional
-        Grid of the refinement's step responses (default 0..30000 s, 3001 points, FOH ISE).
+        Grid of the refinement's step responses (FOH ISE).  Default from the plant: ten slowest time constants plus
+        the dead time, step a fifth of the fastest; Table 1: 0..30000 s, 3001 points.
     check_time_grid : array, optional
-        Grid of the reported checks (default 0..30000 s, 30001 points, trapezoidal ISE: the paper's reference).
-    min_decay : float
-        Refinement constraint ``max Re(poles) <= -min_decay`` [rad/s].
+        Grid of the reported checks (trapezoidal ISE), by default 10 times finer than *time_grid*'s default
+        (Table 1: 0..30000 s, 30001 points, the paper's reference).
+    dense_omega : array, optional
+        Dense robust-stability grid of the refinement and the checks.  Default from the plant: 1000 times below
+        and above its band; Table 1: 2000 points on [1e-6, 10] rad/s.  Extended (and reported) where the largest
+        ``sigma_max(T)|l|`` of K0 lies at an end of it.
+    min_decay : float, optional
+        Refinement constraint ``max Re(poles) <= -min_decay`` [rad/s].  Default from the plant: ``0.01 w_lo``;
+        Table 1: 1e-6.
     reference : python-control model, optional
-        Another controller (e.g. :func:`sysid.paper.pi_controller`) evaluated the same way for comparison.
+        Another n_u x n_y controller (e.g. :func:`sysid.paper.pi_controller` for the column) evaluated the same
+        way for comparison.
+    preset : None, "plant", "paper" or design.DesignGrids
+        Where the defaults of the grids and of *min_decay* come from: the plant (default; or the grids of a
+        :class:`design.QParamResult` given as K0), the column study's Table 1 ("paper"), or given grids.
 
     Returns
     -------
@@ -294,6 +328,7 @@ def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scali
     t_start = time.perf_counter()
     from ._qparam import QParamResult
 
+    explicit = any(v is not None for v in (omega, time_grid, check_time_grid, dense_omega, min_decay))
     if isinstance(K0, QParamResult):
         # the design's own grids and scaling, unless given
         if scaling is None:
@@ -302,13 +337,21 @@ def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scali
             time_grid = K0.t
         if check_time_grid is None:
             check_time_grid = K0.check.t
+        if preset is None and K0.grids is not None:
+            preset = K0.grids
         K0 = K0.controller
-    G = check_continuous_model("plant", plant)
+    G, dt = check_plant("plant", plant)
     K0m = check_continuous_model("K0", K0)
     ny, nu = G.noutputs, G.ninputs
     if K0m.ninputs != ny or K0m.noutputs != nu:
         raise ValueError(f"K0 must be {nu}x{ny} (plant inputs x plant outputs), got {K0m.noutputs}x{K0m.ninputs}")
     L, R = check_scaling(scaling, ny, nu)
+    Kr = None
+    if reference is not None:
+        Kr = check_continuous_model("reference", reference)
+        if Kr.ninputs != ny or Kr.noutputs != nu:
+            raise ValueError(f"reference must be {nu}x{ny} (plant inputs x plant outputs) like K0, got "
+                             f"{Kr.noutputs}x{Kr.ninputs}")
     weights = check_choice("weights", weights, {"paper", "none"})
     stability = check_choice("stability", stability, {"enns", "direct", "none"})
     if refine not in ("auto", True, False):
@@ -317,19 +360,24 @@ def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scali
     cw = check_nonnegative("coupling_weight", coupling_weight)
     margin = check_nonnegative("margin", margin)
     enns_margin = check_nonnegative("enns_margin", enns_margin)
-    min_decay = check_nonnegative("min_decay", min_decay)
     W = as_weight(weight)
-    w_fit = check_omega("omega", omega, (1e-4, 0.1, 50))
-    w_enns = w_fit.copy() if enns_omega is None else check_omega("enns_omega", enns_omega, DENSE_OMEGA)
-    w_dense = check_omega("dense_omega", dense_omega, DENSE_OMEGA)
-    t_ref, h_ref = _check_tgrid(np.linspace(0, 30000.0, 3001) if time_grid is None else time_grid)
-    t_chk = np.linspace(0, 30000.0, 30001) if check_time_grid is None else check_time_grid
+    grids = resolve_grids(preset, plant, W)
+    omega_limit = grids.omega_limit if dt is None else np.pi / dt
+    min_decay = check_nonnegative("min_decay", grids.min_decay if min_decay is None else min_decay)
+    w_fit = grids.freq_grid() if omega is None else check_omega("omega", omega, None)
+    w_enns = w_fit.copy() if enns_omega is None else check_omega("enns_omega", enns_omega, None)
+    w_dense = grids.dense_omega() if dense_omega is None else check_omega("dense_omega", dense_omega, None)
+    t_ref, h_ref = _check_tgrid(grids.time_grid() if time_grid is None else time_grid)
+    t_chk = grids.check_time_grid() if check_time_grid is None else check_time_grid
     units = "as given" if scaling is None else "scaled loop Gs = L G R, Ks = R^-1 K L^-1 (eq. 18)"
     solver = solver or "CLARABEL"
 
     Gs = scale_plant(G, L, R)
-    K0s = scale_controller(K0m, L, R)
-    Ri, Li = np.linalg.inv(R), np.linalg.inv(L)
+    K0s = scale_controller(K0m, L, R, "K0")
+    # K0's check first: its dense grid (extended if K0's largest sigma(T)|l| is at an end) serves every later step
+    check_K0 = evaluate_loop(Gs, K0s, name="K0", weight=W, t=t_chk, omega=w_dense, coupling_weight=cw, units=units,
+                             omega_limit=omega_limit)
+    w_dense = check_K0.omega
 
     # ---- frequency data ---------------------------------------------------------------------------------------
     def fr(w):
@@ -462,7 +510,7 @@ def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scali
             stage = "enns-constrained fit"
 
     kp_s, ki_s = params_to_k(theta)
-    chk_kw = dict(weight=W, t=t_chk, omega=w_dense, coupling_weight=cw, units=units)
+    chk_kw = dict(weight=W, t=t_chk, omega=w_dense, coupling_weight=cw, units=units, omega_limit=omega_limit)
     check_fit = evaluate_loop(Gs, pi_statespace(kp_s, ki_s), name=f"PI ({stage})", **chk_kw)
     enns_stage = enns(kp_s, ki_s)
     fit_cost_stage = fit_cost(theta)
@@ -490,7 +538,7 @@ def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scali
         best = (merit(check_fit), theta, "fit" if stage == "fit" else stage, check_fit)
         for label, th0 in starts:
             theta_r, rinfo = _refine(Gs, th0, params_to_k, W, t_ref, h_ref, w_dense, u_max, cw, margin, min_decay,
-                                     max_refine_iterations)
+                                     max_refine_iterations, grids.head_factor)
             rinfo["start"] = label
             info["refine_runs"].append(rinfo)
             kp_r, ki_r = params_to_k(theta_r)
@@ -510,7 +558,6 @@ def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scali
     ki_u = R @ ki_s @ L
     K = pi_transfer_function(kp_u, ki_u, inputs=[f"e_{o}" for o in G.output_labels],
                              outputs=list(G.input_labels), name="PI")
-    check_K0 = evaluate_loop(Gs, K0s, name="K0", **chk_kw)
     enns_final = enns(kp_s, ki_s)
     # the same index on the dense grid (it grows without bound below the fit band: see the module notes)
     Gd_, K0d_, S0d_ = fr(w_dense)
@@ -520,8 +567,7 @@ def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scali
     info["enns_dense_omega_range"] = [float(w_dense[0]), float(w_dense[-1])]
     ref_chk = None
     if reference is not None:
-        Kr = check_continuous_model("reference", reference)
-        Krs = scale_controller(Kr, L, R)
+        Krs = scale_controller(Kr, L, R, "reference")
         ref_chk = evaluate_loop(Gs, Krs, name=getattr(reference, "name", None) or "reference", **chk_kw)
         Krf = freqresp(Krs, w_enns)
         info["reference_enns_index"] = float(np.max(sigma_max(SG @ (Krf - K0e))))
@@ -531,10 +577,20 @@ def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scali
                     enns_omega=w_enns, stage=stage, fit_cost=fit_cost(theta), fit_cost_fit=fit_cost_stage,
                     omega=w_fit, check=final, check_fit=check_fit, check_K0=check_K0, reference_check=ref_chk,
                     units=units, weights=weights, stability=stability, u_max=u_max, margin=margin,
-                    time=time.perf_counter() - t_start, refine_info=info)
+                    time=time.perf_counter() - t_start, refine_info=info,
+                    grids=_grids_used(grids, t_ref, w_fit, w_dense, min_decay, explicit))
 
 
-def _refine(Gs, theta0, params_to_k, W, t, h, w_dense, u_max, cw, margin, min_decay, max_iter):
+def _grids_used(grids: DesignGrids, t, w_fit, w_dense, min_decay, explicit: bool) -> DesignGrids:
+    out = grids.replace(t_final=float(t[-1]), n_t=int(t.size), min_decay=float(min_decay),
+                        omega=(float(w_fit[0]), float(w_fit[-1]), int(w_fit.size)),
+                        dense=(float(w_dense[0]), float(w_dense[-1]), int(w_dense.size)))
+    if explicit and not out.same_as(grids) and "some values given explicitly" not in out.notes:
+        out = dataclasses.replace(out, notes=out.notes + ("some values given explicitly",))
+    return out
+
+
+def _refine(Gs, theta0, params_to_k, W, t, h, w_dense, u_max, cw, margin, min_decay, max_iter, head_factor=1):
     """SLSQP on the 8 PI parameters: min FOH ISE s.t. |u| <= u_max, rs <= 1 - margin, max Re(pole) <= -min_decay."""
     ny = Gs.noutputs
     Gf = freqresp(Gs, w_dense)
@@ -542,6 +598,7 @@ def _refine(Gs, theta0, params_to_k, W, t, h, w_dense, u_max, cw, margin, min_de
     c = coupling_matrix(ny, cw)
     dg, od = foh_matrix(t.size, h)
     u_guard = 1e-3
+    n_head = min(t.size - 1, 20) * head_factor + 1
     cache = {}
 
     def evaluate(theta):
@@ -562,7 +619,13 @@ def _refine(Gs, theta0, params_to_k, W, t, h, w_dense, u_max, cw, margin, min_de
         u = np.einsum("ij,njk->nik", Cu, X) + Du[None]
         e = np.eye(ny)[None] - y
         ise = float(np.sum(c * (np.einsum("n,nik->ik", dg, e * e) + 2 * np.einsum("n,nik->ik", od, e[:-1] * e[1:]))))
-        upk = float(np.max(np.abs(u))) * (1 + u_guard)   # guard: the report re-checks on a finer grid
+        upk = float(np.max(np.abs(u)))
+        if head_factor > 1:
+            # the PI's input peaks early (u(0+) = kp, then the integral term): the first samples are also
+            # evaluated on a finer grid, as the reported check is
+            Xh = step_states(A, B, n_head, h / head_factor)
+            upk = max(upk, float(np.max(np.abs(np.einsum("ij,njk->nik", Cu, Xh) + Du[None]))))
+        upk *= 1 + u_guard                               # guard: the report re-checks on a finer grid
         if wmag is not None:
             Kf = kp[None] + ki[None] / (1j * w_dense)[:, None, None]
             _, T, _ = loop_freq(Gf, Kf)
@@ -575,8 +638,10 @@ def _refine(Gs, theta0, params_to_k, W, t, h, w_dense, u_max, cw, margin, min_de
         return out
 
     f0 = evaluate(theta0)
-    scale = max(abs(f0[0]), 1.0) if f0[0] < 1e5 else 1e3
-    cons = [{"type": "ineq", "fun": lambda th, k=k: evaluate(th)[k] * (1e6 if k == 3 else 1.0)} for k in (1, 2, 3)]
+    # objective scaled by its starting value; the decay slack by 1/min_decay (1e6 for Table 1's 1e-6 rad/s)
+    scale = abs(f0[0]) if 0 < abs(f0[0]) < 1e5 else (1.0 if f0[0] == 0 else 1e3)
+    dscale = 1.0 / min_decay if min_decay > 0 else 1e6
+    cons = [{"type": "ineq", "fun": lambda th, k=k: evaluate(th)[k] * (dscale if k == 3 else 1.0)} for k in (1, 2, 3)]
     res = scipy.optimize.minimize(lambda th: evaluate(th)[0] / scale, theta0, method="SLSQP", constraints=cons,
                                   options={"maxiter": max_iter, "ftol": 1e-7})
     theta = np.asarray(res.x, float)

@@ -4,8 +4,9 @@ Paper section 2 (eqs. 3-12) and Table 1; ``docs/method.md`` §12.  For a stable 
 the loop ``u = K (r - y)`` is ``K = Q (I - G Q)^-1`` with a stable Q, and then ``T = G Q``, ``K S = Q`` (r -> u),
 ``S = I - G Q`` are affine in Q (Zhou, Doyle & Glover 1996, §12.1, stable-plant corollary; Boyd & Barratt 1991,
 ch. 7 and §15 "Ritz approximation").  With ``Q_jk(s) = sum_l x_jkl q_l(s)`` and the basis of Table 1,
-``q = [1/(s+eps), 1, w_1/(s+w_1), ..., w_{nb-2}/(s+w_{nb-2})]`` (w log-spaced on [1e-6, 0.1], nb = 16), the closed
-loop on a time grid and a frequency grid is affine in the 64 coefficients x (paper eqs. 9-10):
+``q = [1/(s+eps), 1, w_1/(s+w_1), ..., w_{nb-2}/(s+w_{nb-2})]`` (w log-spaced on [w_min, w_max], nb = 16), the
+closed loop on a time grid and a frequency grid is affine in the ``n_u n_y nb`` coefficients x (paper eqs. 9-10; 64
+for 2x2, 16 for SISO):
 
 * ``u_jk(t_n) = sum_l x_jkl s_l(t_n)`` with s_l the step response of q_l (analytic);
 * ``y_ik(t_n) = sum_j sum_l x_jkl sigma_ijl(t_n)``, sigma_ijl the step response of ``G_ij q_l`` (exact at the
@@ -20,12 +21,19 @@ with Kelley cutting planes ``Re(u_1^H T(x) v_1) <= c_m`` (``method="cuts"``; Vö
 solve the robust-stability index is evaluated on a dense grid and the worst dense frequencies are added to the
 design grid until it holds there too.
 
-Numerical pitfalls handled (``docs/method.md`` §12): the slow basis functions are near-identical ramps on a 30000-s
-horizon (condition number ~1e14), so the least-squares part is QR-reduced to a 64x64 factor, the columns are scaled, and
-a small ridge (relative 1e-6 of the largest singular value) regularises the directions the ISE does not see.
+Grids and basis range (``docs/method.md`` §12.2): by default they follow the plant's time scales
+(:func:`design.design_grids`: steps over ten slowest time constants plus the dead time, basis poles and design
+frequencies around the band of the plant's poles and the weight's crossover, everything below ``pi / dt`` for a
+sampled plant); ``preset="paper"`` gives the column study's Table 1 (:data:`design.PAPER_TABLE1`).
+
+Numerical pitfalls handled (``docs/method.md`` §12.4): the slow basis functions are near-identical ramps on a long
+horizon (condition number ~1e14 for Table 1), so the least-squares part is QR-reduced to a square factor, the columns
+are scaled, and a small ridge (relative 1e-6 of the largest singular value) regularises the directions the ISE does
+not see.
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -40,8 +48,9 @@ from sysid._lti import freqresp
 from sysid._util import check_choice, check_int, check_nonnegative, check_positive, describe
 
 from ._check import CheckResult, evaluate_loop, loop_units, plot_steps, steps_dataframe
-from ._lti import (DENSE_OMEGA, as_weight, check_continuous_model, check_omega, check_scaling, check_time_grid,
-                   coupling_matrix, entrywise_statespace, foh_matrix, scale_plant, sigma_max, step_states,
+from ._grids import DesignGrids, resolve_grids
+from ._lti import (as_weight, check_omega, check_plant, check_scaling, check_time_grid, coupling_matrix,
+                   entrywise_statespace, extend_grid, foh_matrix, scale_plant, sigma_max, step_states,
                    unscale_controller)
 
 __all__ = ["qparam_design", "QParamResult", "QBasis"]
@@ -51,8 +60,10 @@ __all__ = ["qparam_design", "QParamResult", "QBasis"]
 class QBasis:
     """The Youla basis ``[1/(s+eps), 1, w_1/(s+w_1), ..., w_{nb-2}/(s+w_{nb-2})]`` (paper Table 1).
 
-    Table 1 prints the last element as "w_{nb-1}/(s+w_{nb-2})"; read as a typo for ``w_{nb-2}/(s+w_{nb-2})``
-    (``docs/method.md`` §12).  ``eps`` is not stated in the paper; 1e-9 gives near-integral action.
+    The class defaults are Table 1's values; :func:`design.qparam_design` fills the values not given from its
+    grids (by default derived from the plant, :func:`design.design_grids`).  Table 1 prints the last element as
+    "w_{nb-1}/(s+w_{nb-2})"; read as a typo for ``w_{nb-2}/(s+w_{nb-2})`` (``docs/method.md`` §12).  ``eps`` is not
+    stated in the paper; 1e-9 gives near-integral action.
     """
 
     nb: int = 16
@@ -110,16 +121,18 @@ class QBasis:
         return a, b, c, d
 
 
-def _as_basis(basis) -> QBasis:
+def _as_basis(basis, grids: DesignGrids | None = None) -> QBasis:
+    """*basis* as a :class:`QBasis`; the values a dict leaves out (all of them for None) come from *grids*."""
+    base = grids.basis() if grids is not None else {}
     if basis is None:
-        return QBasis()
-    if isinstance(basis, QBasis):
+        b = QBasis(**base)
+    elif isinstance(basis, QBasis):
         b = basis
     elif isinstance(basis, dict):
         unknown = set(basis) - {"nb", "w_min", "w_max", "eps"}
         if unknown:
             raise TypeError(f"basis got unknown keys {sorted(unknown)}; expected nb, w_min, w_max, eps")
-        b = QBasis(**basis)
+        b = QBasis(**{**base, **basis})
     else:
         raise TypeError(f"basis must be None, a design.QBasis or a dict(nb=, w_min=, w_max=, eps=), got "
                         f"{describe(basis)}")
@@ -310,6 +323,11 @@ class QParamResult:
         Design-grid set-point step responses ``(n_t, n_channels, n_references)``.
     check : CheckResult
         :func:`design.check`-style report of K0 on the plant (closed-loop poles, argument check, finer grid).
+    grids : DesignGrids
+        The grids and basis range used (from the plant or a preset); :func:`design.reduce_pi` takes its defaults
+        from them when given this result.
+    dt : float or None
+        Sample time of a sampled plant (designed on its continuous-time equivalent), else None.
     status, solver, method, n_solves, n_cuts, solve_time, time : diagnostics of the optimisation.
     """
 
@@ -344,6 +362,8 @@ class QParamResult:
     time: float
     scaling: tuple
     history: list = field(default_factory=list)
+    grids: DesignGrids | None = None
+    dt: float | None = None
 
     @property
     def stable(self) -> bool:
@@ -360,6 +380,9 @@ class QParamResult:
             "method": self.method, "n_solves": self.n_solves, "n_cuts": self.n_cuts,
             "n_design_frequencies": int(self.freq_grid.size), "solve_time": self.solve_time, "time": self.time,
             "x": self.x.tolist(),
+            "grids": None if self.grids is None else self.grids.as_dict(),
+            "plant_dt": self.dt,
+            "check_notes": list(self.check.notes),
         }
 
     def summary(self) -> str:
@@ -378,7 +401,10 @@ class QParamResult:
             f"  robust stability max sigma(T)|l| = {rs}",
             f"  closed loop stable: {self.stable} (max Re pole {self.check.spectral_abscissa:.3g} rad/s, "
             f"argument check {self.check.n_unstable_nyquist} RHP poles)",
-        ])
+        ] + ([] if self.dt is None else [f"  sampled plant (dt = {self.dt:g} s): designed on its continuous-time "
+                                         f"equivalent (inverse zero-order hold)"])
+          + ([] if self.grids is None else [f"  {self.grids.describe()}"])
+          + [f"  note: {n}" for n in self.check.notes])
 
     def to_dataframe(self) -> pd.DataFrame:
         """Design-grid step responses, one row per sample."""
@@ -411,22 +437,29 @@ def _solve(problem, solver, solver_opts):
 def qparam_design(plant, *, weight=None, basis=None, time_grid=None, freq_grid=None, u_max=2.0,
                   coupling_weight=0.5, solver=None, scaling=None, method="sdp", margin=0.02,
                   integral_action=False, ridge=1e-6, dense_omega=None, refine_factor=10, max_rounds=40,
-                  max_cut_iterations=60, solver_options=None) -> QParamResult:
+                  max_cut_iterations=60, solver_options=None, preset=None) -> QParamResult:
     """Best controller under ISE, actuator and robust-stability specifications (finite-dimensional Youla design).
 
     Parameters
     ----------
     plant : control.TransferFunction or control.StateSpace
-        *Stable* continuous-time plant (n_y x n_u).  In physical units when *scaling* is given.
+        *Stable* plant (n_y x n_u; SISO or MIMO), continuous time, or sampled (then replaced by its exact
+        continuous-time equivalent, the inverse of the zero-order hold, with every frequency below ``pi / dt``).
+        In physical units when *scaling* is given.
     weight : None, SISO python-control model, FrequencyResponseData or (omega, magnitude)
         Output-multiplicative uncertainty bound ``l_Delta`` (e.g. :func:`sysid.delay_weight`); None: no
         robust-stability constraint.
     basis : None, QBasis or dict
-        Table 1 defaults: ``nb = 16``, ``w`` on [1e-6, 0.1] rad/s, ``eps = 1e-9``.
+        The Youla basis (``docs/method.md`` §12.1); the values a dict leaves out come from the grids (*preset*):
+        from the plant, poles log-spaced on ``[w_lo, 10 w_hi]`` with ``nb = 16`` and ``eps = 1e-3 w_lo``
+        (``[w_lo, w_hi]``: the band of the plant's poles, dead time and weight crossover, see
+        :func:`design.design_grids`); Table 1: ``w`` on [1e-6, 0.1] rad/s, ``eps = 1e-9``.
     time_grid : array, optional
-        Uniform grid from 0 for the unit set-point steps (default 0..30000 s, 3001 points, Table 1).
+        Uniform grid from 0 for the unit set-point steps.  Default from the plant: ``10 (1/w_lo + theta)`` s with a
+        step of ``1 / (5 w_hi)`` (201 to 4001 points); Table 1: 0..30000 s on 3001 points.
     freq_grid : array, optional
-        Design frequencies for robust stability (default 50 log-spaced on [1e-4, 0.1] rad/s, Table 1).
+        Design frequencies for robust stability.  Default from the plant: ``[w_lo / 10, 10 w_hi]``, 15 points per
+        decade (50 to 200); Table 1: 50 log-spaced on [1e-4, 0.1] rad/s.
     u_max : float
         Bound on ``|u_j(t)|`` for every unit set-point step, on every sample (scaled units with a scaling).
     coupling_weight : float
@@ -444,13 +477,20 @@ def qparam_design(plant, *, weight=None, basis=None, time_grid=None, freq_grid=N
     ridge : float
         Relative Tikhonov term on the column-scaled coefficients (see the module notes).
     dense_omega : array, optional
-        Dense grid of the final robust-stability check (default 2000 points on [1e-6, 10] rad/s).
+        Dense grid of the robust-stability check after each solve.  Default from the plant:
+        ``[w_lo / 1000, 1000 w_hi]``, 250 points per decade (2000 to 4000); Table 1: 2000 points on [1e-6, 10]
+        rad/s.  Where the largest ``sigma_max(T)|l|`` falls on an end of it, it is extended there (2 decades at a
+        time, up to 3 times); the check of K0 says so if the largest value stays at an end.
     refine_factor : int
         The actuator bound is re-checked on a grid this many times finer; violating instants are added.
     max_rounds : int
         Rounds of adding dense-grid frequencies / fine-grid instants that violate the specifications.
     solver_options : dict, optional
         Passed to ``cvxpy.Problem.solve``.
+    preset : None, "plant", "paper" or design.DesignGrids
+        Where the defaults of *time_grid*, *freq_grid*, *dense_omega* and *basis* come from: the plant's time
+        scales (None or "plant", :func:`design.design_grids`), the column study's Table 1 ("paper",
+        :data:`design.PAPER_TABLE1`), or given grids.  The grids used are in :attr:`QParamResult.grids`.
 
     Returns
     -------
@@ -459,8 +499,8 @@ def qparam_design(plant, *, weight=None, basis=None, time_grid=None, freq_grid=N
     Raises
     ------
     ValueError
-        Unstable plant (this form of the Q-parametrisation needs a stable plant), mismatched dimensions, bad
-        grids or options.
+        Unstable plant (this form of the Q-parametrisation needs a stable plant), a scaling that does not match the
+        plant's dimensions, a sampled plant without a continuous-time equivalent, bad grids or options.
     SolverError
         Infeasible specifications (the message names the constraint group and the solver status) or a failed solve.
 
@@ -472,7 +512,8 @@ def qparam_design(plant, *, weight=None, basis=None, time_grid=None, freq_grid=N
     import cvxpy as cp
 
     t_start = time.perf_counter()
-    G = check_continuous_model("plant", plant)
+    explicit = any(v is not None for v in (basis, time_grid, freq_grid, dense_omega))
+    G, dt = check_plant("plant", plant)
     poles = np.linalg.eigvals(np.asarray(G.A, dtype=float)) if G.nstates else np.zeros(0)
     if poles.size and poles.real.max() >= 0:
         bad = poles[poles.real >= 0]
@@ -482,7 +523,9 @@ def qparam_design(plant, *, weight=None, basis=None, time_grid=None, freq_grid=N
     ny, nu = G.noutputs, G.ninputs
     L, R = check_scaling(scaling, ny, nu)
     W = as_weight(weight)
-    bas = _as_basis(basis)
+    grids = resolve_grids(preset, plant, W)
+    omega_limit = grids.omega_limit if dt is None else np.pi / dt
+    bas = _as_basis(basis, grids)
     u_max = check_positive("u_max", u_max)
     cw = check_nonnegative("coupling_weight", coupling_weight)
     margin = check_nonnegative("margin", margin)
@@ -497,17 +540,20 @@ def qparam_design(plant, *, weight=None, basis=None, time_grid=None, freq_grid=N
         raise ValueError(f"solver must be one of {cp.installed_solvers()}, got {solver!r}")
     solver_opts = dict(solver_options or {})
     if time_grid is None:
-        time_grid = np.linspace(0.0, 30000.0, 3001)
+        time_grid = grids.time_grid()
     t, h = check_time_grid(time_grid)
-    omega_d = check_omega("freq_grid", freq_grid, (1e-4, 0.1, 50))
-    dense = check_omega("dense_omega", dense_omega, DENSE_OMEGA)
+    omega_d = grids.freq_grid() if freq_grid is None else check_omega("freq_grid", freq_grid, None)
+    dense = grids.dense_omega() if dense_omega is None else check_omega("dense_omega", dense_omega, None)
     units = "as given" if scaling is None else "scaled loop Gs = L G R (eq. 18); controller returned unscaled"
 
     # ---- plant realisations (scaled) ------------------------------------------------------------------------
-    G_entry = entrywise_statespace(plant) if isinstance(plant, control.TransferFunction) else G
+    # entrywise realisation of a continuous transfer matrix (the paper's count of states); a sampled plant was
+    # replaced by its continuous-time equivalent G
+    plant_c = plant if dt is None else G
+    G_entry = entrywise_statespace(plant_c) if isinstance(plant_c, control.TransferFunction) else G
     Gs_entry = scale_plant(G_entry, L, R)
     Gs_min = scale_plant(G, L, R)
-    cols = _column_realisations(plant, Gs_entry, L, R)
+    cols = _column_realisations(plant_c, Gs_entry, L, R)
 
     # ---- affine maps ----------------------------------------------------------------------------------------
     maps = affine_maps(cols, Gs_min, bas, t, omega_d, h)
@@ -662,6 +708,7 @@ def qparam_design(plant, *, weight=None, basis=None, time_grid=None, freq_grid=N
         rs_cons = build_rs_sdp(omega_set)
     zv = None
     converged = False
+    n_extensions = 0                         # of the dense grid (2 decades each), over the whole design
     for rnd in range(max_rounds):
         # inner loop: cutting planes for robust stability (method "cuts") or one exact solve ("sdp")
         for it in range(max_cut_iterations if (W is not None and method == "cuts") else 1):
@@ -707,10 +754,20 @@ def qparam_design(plant, *, weight=None, basis=None, time_grid=None, freq_grid=N
                 new.append(nn * (nu * ny) + ch)
             active = np.union1d(active, np.concatenate(new))
             changed = True
-        # robust stability on the dense grid
+        # robust stability on the dense grid (extended where its largest value falls on an end of it)
         if W is not None:
             Td = t_real(dense) @ zv
             ratio = sigma_max(Td) * W(dense) / (1.0 - margin)
+            while n_extensions < 3:
+                kmax = int(np.argmax(ratio))
+                if 0 < kmax < dense.size - 1:
+                    break
+                dense, n_new = extend_grid(dense, "low" if kmax == 0 else "high", limit=omega_limit)
+                if n_new == 0:
+                    break
+                n_extensions += 1
+                Td = t_real(dense) @ zv
+                ratio = sigma_max(Td) * W(dense) / (1.0 - margin)
             badw = np.flatnonzero(ratio > 1 + 1e-3)
             if badw.size:
                 # add the local maxima of the violation
@@ -754,7 +811,7 @@ def qparam_design(plant, *, weight=None, basis=None, time_grid=None, freq_grid=N
     try:
         Ks_min = control.minreal(Ks, tol=1e-9, verbose=False)
         # keep the reduction only if it leaves the frequency response intact
-        wt = np.logspace(-8, 1, 200)
+        wt = np.geomspace(dense[0] / 100, dense[-1], 200)
         err = np.max(np.abs(freqresp(Ks_min, wt) - freqresp(Ks, wt))) / max(np.max(np.abs(freqresp(Ks, wt))), 1e-300)
         if not (err < 1e-6):
             Ks_min = Ks
@@ -766,7 +823,8 @@ def qparam_design(plant, *, weight=None, basis=None, time_grid=None, freq_grid=N
                    name="K0")
     Ks_named = control.ss(Ks_min.A, Ks_min.B, Ks_min.C, Ks_min.D, name="K0_scaled")
     chk = evaluate_loop(Gs_min, Ks_min, weight=W, t=t_fine, omega=dense, coupling_weight=cw, name="K0",
-                        units=units, delay_margin=True)
+                        units=units, delay_margin=True, omega_limit=omega_limit)
+    dense = chk.omega                        # extended by the check if the largest sigma(T)|l| was at an end
     if W is not None:
         Td = t_real(dense) @ zv
         v = sigma_max(Td) * W(dense)
@@ -782,7 +840,23 @@ def qparam_design(plant, *, weight=None, basis=None, time_grid=None, freq_grid=N
                         freq_grid=omega_set, check=chk, units=units, u_max=u_max, margin=margin, status=status,
                         solver=solver, method=method, n_solves=n_solves, n_cuts=len(cuts), solve_time=solve_time,
                         time=time.perf_counter() - t_start,
-                        scaling=None if scaling is None else (L, R), history=history)
+                        scaling=None if scaling is None else (L, R), history=history,
+                        grids=_grids_used(grids, t, omega_d, dense, bas, explicit), dt=dt)
+
+
+def _grids_used(grids: DesignGrids, t, omega_d, dense, bas: QBasis, explicit: bool) -> DesignGrids:
+    """*grids* with the values actually used (explicit arguments, extended dense grid), for reports and the PI."""
+    t_final, n_t = float(t[-1]), int(t.size)
+    same_t = np.allclose(t, np.linspace(0.0, t_final, n_t), rtol=0, atol=1e-9 * max(t_final, 1.0))
+    changes = {"w_min": bas.w_min, "w_max": bas.w_max, "eps": bas.eps, "nb": bas.nb,
+               "omega": (float(omega_d[0]), float(omega_d[-1]), int(omega_d.size)),
+               "dense": (float(dense[0]), float(dense[-1]), int(dense.size))}
+    if same_t:
+        changes.update(t_final=t_final, n_t=n_t)
+    out = grids.replace(**changes)
+    if explicit and not out.same_as(grids):
+        out = dataclasses.replace(out, notes=out.notes + ("some values given explicitly",))
+    return out
 
 
 def _q_statespace(X, bas: QBasis) -> control.StateSpace:

@@ -384,7 +384,8 @@ def stage_qparam(ctx):
     if ctx["quick"]:       # coarser step-response grid and dense robust-stability grid (Table 1 otherwise)
         kw = dict(time_grid=np.linspace(0, 30000.0, 601), dense_omega=np.logspace(-6, 1, 500),
                   basis=dict(nb=10), freq_grid=np.logspace(-4, -1, 30))
-    res = qparam(ctx["G"], weight=ctx["weight"], scaling=(ctx["L"], ctx["R"]), **kw)
+    # the paper's Table 1 grids and basis, explicitly (the package's defaults follow the plant's time scales)
+    res = qparam(ctx["G"], weight=ctx["weight"], scaling=(ctx["L"], ctx["R"]), preset=design.PAPER_TABLE1, **kw)
     ctx["k0"] = res
     return (f"K0 order {res.order} (minimal {res.order_minimal}), ISE {res.ise:.4g}, peak |u_s| {res.u_peak:.3g}, "
             f"rs_index {res.rs_index:.3g}")
@@ -400,7 +401,7 @@ def stage_pi(ctx):
         kw = dict(check_time_grid=np.linspace(0, 30000.0, 3001), dense_omega=np.logspace(-6, 1, 500),
                   max_refine_iterations=30)
     res = reduce_pi(ctx["G"], ctx["k0"], weight=ctx["weight"], scaling=(ctx["L"], ctx["R"]),
-                    reference=sysid.paper.pi_controller(), **kw)
+                    reference=sysid.paper.pi_controller(), preset=design.PAPER_TABLE1, **kw)
     ctx["pi_result"] = res
     ctx["K_pi"] = res.controller
     ctx["Ks_pi"] = _sandwich(res.controller, np.linalg.inv(ctx["R"]), np.linalg.inv(ctx["L"]))
@@ -419,7 +420,7 @@ def stage_check(ctx):
     t = np.linspace(0, 30000.0, 3001 if ctx["quick"] else 30001)
     ctx["check_paper_eq19"] = design.check(sysid.paper.plant(), sysid.paper.pi_controller(), ctx["weight"],
                                            scaling=(ctx["L"], ctx["R"]), time_grid=t,
-                                           name="paper PI on eq. (19)")
+                                           preset=design.PAPER_TABLE1, name="paper PI on eq. (19)")
     c, k0 = ctx["check_pi"], ctx["check_k0"]
     return (f"PI on identified model: stable {c.stable}, ISE {c.ise:.4g} ({c.ise / k0.ise:.2f} x K0 {k0.ise:.4g}), "
             f"peak |u_s| {c.u_peak:.3g}, rs_index {c.rs_index:.3g}; paper PI: ISE {ctx['check_paper'].ise:.4g}, "

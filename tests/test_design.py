@@ -35,7 +35,7 @@ def _ref():
 @pytest.fixture(scope="module")
 def paper_check():
     return design.check(sysid.paper.plant(), sysid.paper.pi_controller(), sysid.delay_weight(170, 3),
-                        scaling=sysid.paper.scaling())
+                        scaling=sysid.paper.scaling(), preset="paper")
 
 
 def test_check_reproduces_paper_reference_numbers(paper_check):
@@ -57,7 +57,7 @@ def test_check_reproduces_paper_reference_numbers(paper_check):
 
 def test_check_convention_A_matches_method_note():
     # method.md §10, convention A (printed G and K read as scaled): peak |u_s| = 1.20, ISE = 1076, rs 0.843
-    r = design.check(sysid.paper.plant(), sysid.paper.pi_controller(), sysid.delay_weight(170, 3))
+    r = design.check(sysid.paper.plant(), sysid.paper.pi_controller(), sysid.delay_weight(170, 3), preset="paper")
     assert r.u_peak == pytest.approx(1.203, abs=2e-3)
     assert r.ise == pytest.approx(1076, rel=2e-3)
     assert r.rs_index == pytest.approx(0.843, abs=2e-3)
@@ -352,3 +352,183 @@ def test_closed_loop_poles_do_not_depend_on_the_scaling(l1, l2, r1, r2):
     pa, pb = np.sort_complex(a.poles), np.sort_complex(b.poles)
     assert np.allclose(pa, pb, rtol=1e-6, atol=1e-9)
     assert a.stable == b.stable
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# defaults that follow the plant (not the column's 1e-4..0.1 rad/s and 30000 s), SISO and MIMO, tf and ss
+
+def _heat(tau=5.0):
+    return control.tf([2.0], [tau, 1.0])            # a heating process: gain 2, time constant tau
+
+
+@pytest.mark.parametrize("with_weight", [False, True])
+def test_default_grids_scale_with_the_plant(with_weight):
+    # a plant 1000 times faster (and a weight 1000 times faster) gets every frequency 1000 times higher and every
+    # time 1000 times shorter, on the same number of points
+    slow = design.design_grids(_heat(5.0), sysid.delay_weight(1.0, 3) if with_weight else None)
+    fast = design.design_grids(_heat(5e-3), sysid.delay_weight(1e-3, 3) if with_weight else None)
+    assert fast.n_t == slow.n_t and fast.omega[2] == slow.omega[2] and fast.dense[2] == slow.dense[2]
+    assert np.allclose(fast.freq_grid(), 1e3 * slow.freq_grid(), rtol=1e-9)
+    assert np.allclose(fast.dense_omega(), 1e3 * slow.dense_omega(), rtol=1e-9)
+    assert np.allclose(fast.time_grid(), slow.time_grid() / 1e3, rtol=1e-9)
+    for key in ("w_min", "w_max", "eps"):
+        assert fast.basis()[key] == pytest.approx(1e3 * slow.basis()[key], rel=1e-9)
+    assert fast.min_decay == pytest.approx(1e3 * slow.min_decay, rel=1e-9)
+
+
+def test_default_grids_follow_the_rule_not_the_column():
+    g = design.design_grids(_heat(5.0))
+    # one pole at 0.2 rad/s: steps over 10 time constants, basis from the pole to 10x it, frequencies around it
+    assert g.t_final == pytest.approx(50.0)
+    assert g.omega[:2] == pytest.approx((0.02, 2.0))
+    assert g.dense[:2] == pytest.approx((2e-4, 200.0))
+    assert (g.w_min, g.w_max) == pytest.approx((0.2, 2.0))
+    assert g.t_final / (g.n_t - 1) <= 1.0 + 1e-9               # step at most a fifth of the time constant
+    # a dead time lengthens the horizon; the weight's crossover |l| = 1 widens the band
+    assert design.design_grids(_heat(5.0), dead_time=2.0).t_final == pytest.approx(70.0)
+    gw = design.design_grids(_heat(5.0), sysid.delay_weight(1.0, 3))
+    assert 0.5 < gw.time_scales["omega_weight"] < 2.0 and gw.omega[1] > g.omega[1]
+    # a sampled plant: every frequency at most pi/dt
+    gd = design.design_grids(control.sample_system(_heat(5.0), 0.5), sysid.delay_weight(0.1, 3))
+    assert gd.omega_limit == pytest.approx(np.pi / 0.5)
+    assert gd.omega[1] <= np.pi / 0.5 + 1e-12 and gd.dense[1] <= np.pi / 0.5 + 1e-12 and gd.w_max <= np.pi / 0.5
+    assert gd.time_scales["omega_slow"] == pytest.approx(0.2, rel=1e-9)
+    # the paper preset is Table 1
+    p = design.PAPER_TABLE1
+    assert (p.t_final, p.n_t, p.check_factor) == (30000.0, 3001, 10)
+    assert p.omega == (1e-4, 0.1, 50) and p.dense == (1e-6, 10.0, 2000) and p.min_decay == 1e-6
+    assert p.basis() == {"nb": 16, "w_min": 1e-6, "w_max": 0.1, "eps": 1e-9}
+    assert "Table 1" in p.describe()
+
+
+def test_default_grids_refuse_a_static_plant_and_bad_presets():
+    with pytest.raises(ValueError, match="no time scale can be derived"):
+        design.design_grids(control.ss([], [], [], [[2.0]]))
+    with pytest.raises(ValueError, match="preset must be"):
+        design.qparam_design(_heat(), preset="column")
+    with pytest.raises(ValueError, match="upper end must be >= its lower end"):
+        design.PAPER_TABLE1.replace(omega=(1.0, 0.1, None))
+
+
+@pytest.mark.parametrize("representation", ["tf", "ss"])
+def test_siso_qparam_then_pi_with_defaults(representation):
+    # the user's case: a 5-s heating process, its own defaults, K0 and then the PI (scaling 1x1 from the file)
+    G = _heat(5.0)
+    G = G if representation == "tf" else control.ss(G)
+    W = sysid.delay_weight(1.0, 3)
+    k0 = design.qparam_design(G, weight=W, scaling=(np.eye(1), np.eye(1)))
+    assert k0.stable and k0.rs_index < 1 and k0.u_peak_fine <= 2 * (1 + 1e-5)
+    assert k0.grids.source == "plant" and k0.t[-1] == pytest.approx(50.0)
+    # the steps are resolved: not a spike at t = 0 (the rise takes many samples), and settled at the end
+    n_rise = int(np.argmax(k0.check.y[:, 0, 0] >= 0.5))
+    assert n_rise >= 10
+    assert abs(k0.check.y[-1, 0, 0] - 1) < 1e-2
+    # the robust-stability peak lies inside the dense grid
+    assert 0 < np.argmax(k0.check.sigma_T * k0.check.weight_mag) < k0.check.omega.size - 1
+    pi = design.reduce_pi(G, k0, weight=W)
+    assert pi.kp.shape == (1, 1) and pi.stable
+    assert pi.check.rs_index < 1 and pi.check.u_peak <= 2 * (1 + 1e-4)
+    assert pi.check.ise <= 1.5 * pi.check_K0.ise
+    assert pi.grids.t_final == pytest.approx(50.0) and pi.check.t.size == 10 * (k0.t.size - 1) + 1
+    # an independent check of the returned controller agrees
+    c = design.check(G, pi.controller, W)
+    assert c.stable and c.rs_index == pytest.approx(pi.check.rs_index, rel=1e-6)
+    assert "grids from the plant" in pi.summary() and "grids from the plant" in k0.summary()
+
+
+def test_mimo_qparam_then_pi_on_a_plant_that_is_not_the_column():
+    # a 2x2 plant in state space, seconds not hours; smaller grids than the defaults keep the test fast
+    G = control.ss(control.tf([[[1.0], [0.4]], [[-0.3], [0.8]]],
+                              [[[10.0, 1.0], [4.0, 1.0]], [[6.0, 1.0], [12.0, 1.0]]]))
+    W = sysid.delay_weight(0.5, 3)
+    g = design.design_grids(G, W)
+    assert g.t_final == pytest.approx(120.0) and g.omega[1] == pytest.approx(10 * g.time_scales["omega_hi"])
+    g = g.replace(n_t=241, nb=8)
+    k0 = design.qparam_design(G, weight=W, preset=g)
+    assert k0.stable and k0.rs_index < 1 and k0.x.shape == (2, 2, 8)
+    pi = design.reduce_pi(G, k0, weight=W)
+    assert pi.kp.shape == (2, 2) and pi.stable and pi.check.rs_index < 1
+    assert pi.check.u_peak <= 2 * (1 + 1e-4) and pi.check.ise <= 1.5 * pi.check_K0.ise
+
+
+def test_sampled_plant_is_designed_on_its_continuous_equivalent():
+    Gd = control.sample_system(_heat(5.0), 0.5)
+    W = sysid.delay_weight(1.0, 3)
+    k0 = design.qparam_design(Gd, weight=W, basis={"nb": 8})
+    assert k0.dt == 0.5 and k0.stable and k0.rs_index < 1
+    assert k0.check.omega[-1] <= np.pi / 0.5 * (1 + 1e-12)          # nothing beyond pi/dt
+    assert "sampled plant" in k0.summary()
+    # the continuous equivalent's ZOH sampling is the plant again
+    Gc, dt = dl.check_plant("plant", Gd)
+    back = control.sample_system(Gc, dt)
+    assert np.allclose(freqresp(back, [0.1, 1.0]), freqresp(Gd, [0.1, 1.0]))
+    # dead-time samples (poles at z = 0) have no continuous equivalent: a clear error
+    with pytest.raises(ValueError, match="no continuous-time equivalent.*reduce it to a continuous model"):
+        design.qparam_design(Gd * control.tf([1.0], [1.0, 0.0], 0.5))
+
+
+def test_mismatched_scaling_is_an_error_naming_what_was_expected():
+    G = _heat(5.0)
+    L, R = sysid.paper.scaling()                          # the column's 2x2 scaling on a SISO loop
+    msg = r"scaling L must be 1x1 .*plant has 1 output\).*got shape \(2, 2\)"
+    with pytest.raises(ValueError, match=msg):
+        design.qparam_design(G, scaling=(L, R))
+    with pytest.raises(ValueError, match=msg):
+        design.reduce_pi(G, design.pi_statespace([[1.0]], [[0.1]]), scaling=(L, R))
+    with pytest.raises(ValueError, match=msg):
+        design.check(G, design.pi_statespace([[1.0]], [[0.1]]), scaling=(L, R))
+    with pytest.raises(ValueError, match=r"scaling R must be 1x1 .*plant has 1 input\)"):
+        design.check(G, design.pi_statespace([[1.0]], [[0.1]]), scaling=(np.eye(1), np.eye(2)))
+    # scalars and diagonal vectors of the right size are fine
+    L1, R1 = dl.check_scaling((2.0, [0.5]), 1, 1)
+    assert L1.shape == (1, 1) and R1[0, 0] == 0.5
+    # a 2x2 reference controller on a SISO loop (the column's PI) is refused before anything is computed
+    with pytest.raises(ValueError, match="reference must be 1x1"):
+        design.reduce_pi(G, design.pi_statespace([[1.0]], [[0.1]]), reference=sysid.paper.pi_controller())
+    with pytest.raises(ValueError, match="must be 2x1"):
+        dl.scale_controller(dl.to_statespace(sysid.paper.pi_controller()), np.eye(1), np.eye(2))
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# the robust-stability peak must not lie at a grid edge silently
+
+def test_check_extends_a_grid_that_ends_before_the_peak():
+    G, W = _heat(5.0), sysid.delay_weight(1.0, 3)
+    K = design.pi_statespace([[2.0]], [[0.4]])
+    wide = design.check(G, K, W, omega=np.logspace(-4, 4, 4001))
+    short = design.check(G, K, W, omega=np.logspace(-3, -1, 101))     # ends a decade below the peak
+    assert short.omega[-1] > 1.0 and not short.rs_at_grid_edge
+    assert short.rs_index == pytest.approx(wide.rs_index, rel=1e-3)
+    assert any("extended" in n for n in short.notes) and "note:" in short.summary()
+
+
+def test_check_says_so_when_the_peak_stays_at_the_end():
+    # sampled plant: nothing beyond pi/dt; a weight rising like w^2 puts the peak at the end of the grid
+    Gd = control.sample_system(control.tf([1.0], [1.0, 1.0]), 0.1)
+    K = design.pi_statespace([[0.5]], [[0.2]])
+    W = control.tf([1.0, 2.0, 1.0], [1e-8, 2e-4, 1.0])
+    with pytest.warns(RuntimeWarning, match="upper end of the frequency grid.*pi/dt"):
+        r = design.check(Gd, K, W)
+    assert r.rs_at_grid_edge and r.omega[-1] == pytest.approx(np.pi / 0.1)
+    assert r.as_dict()["rs_at_grid_edge"] and "may be larger beyond" in r.summary()
+
+
+def test_qparam_robust_stability_holds_beyond_a_short_dense_grid():
+    # design and dense grids both end below the peak of sigma(T)|l|: the design extends the dense grid
+    G, W = _heat(5.0), sysid.delay_weight(1.0, 3)
+    k0 = design.qparam_design(G, weight=W, basis={"nb": 8}, freq_grid=np.logspace(-3, -1.5, 10),
+                              dense_omega=np.logspace(-3, -1, 100))
+    wide = design.check(G, k0.controller, W, omega=np.logspace(-5, 4, 4000), time_grid=k0.t)
+    assert wide.rs_index < 1
+    assert k0.check.omega[-1] > 1.0
+
+
+@pytest.mark.parametrize("preset", [None, "paper"])
+def test_qparam_robust_stability_holds_down_to_zero_frequency(preset):
+    # a weight with |l(0)| = 0.1 > 0: below the near-integrator's pole eps, T(0) = G(0) Q(0) is set by
+    # coefficients the ISE barely sees; the dense grid is extended to the low end until sigma(T)|l| peaks inside
+    # (without that, Table 1's grids give this K0 sigma(T)|l| ~ 160 at 1e-14 rad/s, far below their 1e-6 rad/s)
+    G, W = _heat(5.0), control.tf([1.0, 0.1], [0.5, 1.0])
+    k0 = design.qparam_design(G, weight=W, basis={"nb": 8}, preset=preset)
+    wide = design.check(G, k0.controller, W, omega=np.logspace(-14, 4, 3000), time_grid=k0.t)
+    assert wide.rs_index < 1 and k0.rs_index == pytest.approx(wide.rs_index, rel=1e-3)

@@ -1,6 +1,6 @@
 """The paper's Table-1 design on eq. (19) with a delay-only weight (theta_max = 170 s), and its PI reduction.
 
-Targets of issue 8: K0 stabilises the plant, |u| <= 2 re-checked on a 10x finer time grid, rs_index < 1 on 2000
+Targets: K0 stabilises the plant, |u| <= 2 re-checked on a 10x finer time grid, rs_index < 1 on 2000
 points over [1e-6, 10] rad/s, order 72; the PI stabilises, |u| <= 2, rs_index < 1, ISE within 1.5x of K0's.
 The expensive design runs once per module.
 """
@@ -23,13 +23,13 @@ PAPER_NUMBERS = REAL / "paper" / "column_paper_numbers.json"
 @pytest.fixture(scope="module")
 def k0():
     return design.qparam_design(sysid.paper.plant(), weight=sysid.delay_weight(sysid.paper.DELAY_MAX, 3),
-                                scaling=sysid.paper.scaling())
+                                scaling=sysid.paper.scaling(), preset="paper")
 
 
 @pytest.fixture(scope="module")
 def pi(k0):
     return design.reduce_pi(sysid.paper.plant(), k0, weight=sysid.delay_weight(sysid.paper.DELAY_MAX, 3),
-                            reference=sysid.paper.pi_controller())
+                            reference=sysid.paper.pi_controller(), preset="paper")
 
 
 def test_k0_meets_the_issue_targets(k0):
@@ -53,7 +53,8 @@ def test_k0_meets_the_issue_targets(k0):
 
 def test_k0_independent_check_of_the_unscaled_controller(k0):
     # the returned (unscaled) K0 evaluated by design.check on the scaled loop gives the same figures
-    c = design.check(sysid.paper.plant(), k0.controller, sysid.delay_weight(170, 3), scaling=sysid.paper.scaling())
+    c = design.check(sysid.paper.plant(), k0.controller, sysid.delay_weight(170, 3), scaling=sysid.paper.scaling(),
+                     preset="paper")
     assert c.stable
     assert c.u_peak <= 2.0 * (1 + 1e-6)
     assert c.rs_index < 1
@@ -95,3 +96,15 @@ def test_pi_enns_condition_is_reported_honestly(pi):
     assert "Enns" in text and "eq22" in text
     df = pi.to_dataframe()
     assert set(df["controller"]) >= {"K0", "eq22"}
+
+
+def test_the_paper_preset_is_what_reproduces_table1(k0, pi):
+    # the Table-1 figures above come from the explicit preset; the package's own defaults follow the plant
+    assert k0.grids.same_as(design.PAPER_TABLE1) and k0.grids.source == "paper"
+    assert k0.t.size == 3001 and k0.t[-1] == 30000.0 and k0.basis == design.QBasis()
+    assert k0.freq_grid[0] == pytest.approx(1e-4) and k0.freq_grid.size >= 50
+    assert pi.grids.omega == pytest.approx((1e-4, 0.1, 50)) and pi.grids.min_decay == 1e-6
+    assert pi.check.t.size == 30001 and pi.check.omega.size == 2000
+    assert not k0.check.rs_at_grid_edge and not pi.check.rs_at_grid_edge
+    own = design.design_grids(sysid.paper.plant(), sysid.delay_weight(sysid.paper.DELAY_MAX, 3))
+    assert not own.same_as(design.PAPER_TABLE1)
