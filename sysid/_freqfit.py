@@ -1,15 +1,18 @@
 """Rational fitting of frequency responses and model reduction by weighted frequency-response approximation.
 
-The paper reduces its high-order GOBF model by fitting a low-order continuous-time transfer matrix to the model's
-frequency response under the weight ``GW(s) = 0.005 (s + 1.581e-4) / ((s + 0.005)(s + 1.581e-3))`` (its section
-4.3), which gives eq. (19).  This module does that fit for any frequency response (MATLAB's ``tfest`` on FRD data,
-the ``fitfrd`` python-control lacks):
+The distillation-column study this toolbox started from reduces its high-order GOBF model by fitting a low-order
+continuous-time transfer matrix to the model's frequency response under the weight
+``GW(s) = 0.005 (s + 1.581e-4) / ((s + 0.005)(s + 1.581e-3))`` (its section 4.3), which gives its eq. (19).  This
+module does that fit for any frequency response (MATLAB's ``tfest`` on FRD data, the ``fitfrd`` python-control
+lacks), for any plant:
 
 * :func:`fit_frequency_response` -- ``min sum_k w_k^2 |H(j w_k) - N(j w_k)/D(j w_k)|^2`` per element (or per output
   with a denominator shared by the elements of that output), returning :class:`FrequencyFitResult`.
-* :func:`reduce_model` -- evaluate a (discrete or continuous, high-order) python-control model on a grid and fit
-  it; returns :class:`ReductionResult`, with the low-order model and its factors in the layout of eq. (19)
-  (:data:`sysid.paper.EQ19`).
+* :func:`reduce_model` -- take a (discrete or continuous, high-order, SISO or MIMO) python-control model or
+  estimation result, keep the dead time of each element apart, evaluate the delay-free part on a grid derived
+  from the model and fit it; returns :class:`ReductionResult`, with the low-order model, its dead times
+  (``io_delay``) and its factors in the layout of eq. (19) (:data:`sysid.paper.EQ19`).  No weight is applied
+  unless asked for (``weight="paper"`` is the column study's ``GW``).
 
 Algorithm (``docs/method.md`` §9):
 
@@ -29,14 +32,19 @@ Algorithm (``docs/method.md`` §9):
    analytic.
 4. Fixed zeros (for instance the right-half-plane zero at +0.0105 shared by all elements of eq. (19)) enter as a
    fixed factor of the numerator.
-5. Sampled models (:func:`reduce_model`): by default the model is first mapped to the continuous-time model whose
+5. Dead times (:func:`reduce_model`): a sampled model holds the dead time of an element as shift-register states,
+   i.e. leading zero samples of its impulse response.  They are separated exactly (``z^d G(z)`` realised as
+   ``(A, A^d B, C, C A^(d-1) B)``, then a minimal realisation), the delay-free part is reduced, and the dead time
+   is carried in the result (``io_delay`` [s]); a low-order rational function cannot represent a dead time, and
+   fitting one with it would spend the order on approximating ``exp(-theta s)``.
+6. Sampled models (:func:`reduce_model`): by default the (delay-free) model is first mapped to the continuous-time model whose
    zero-order-hold sampling it is (matrix logarithm, exact), and that model's response is fitted.  Fitting the
    response at ``z = exp(j omega dt)`` directly (``d2c="response"``) is offered, but a low-order rational function
    of ``s`` cannot follow the half-sample lag of the hold: measured on eq. (19) sampled at 60 s, 3rd-order
    elements reach a weighted relative error of 0.026 that way against 7e-14 through the ZOH inverse, and relH2
    against the sampled plant (50 points, 1e-4..0.05 rad/s) of 0.016 instead of 2e-9.  ``d2c="auto"`` falls back
-   to the direct fit when no ZOH preimage exists (a pole on the closed negative real axis); the result records
-   which was used.
+   to the direct fit, per element, when no ZOH preimage exists (a pole on the closed negative real axis); the
+   result records which was used.
 
 Measured (tests/test_freqfit*.py, scripts/bench/reduction.py): eq. (19) from its noise-free response (200 points,
 1e-5..1 rad/s) to 1e-15 relative in every coefficient, in about 35 ms for the 2x2 case on one core; eq. (19) padded
@@ -65,7 +73,8 @@ import scipy.optimize
 import control
 
 from ._errors import IllConditionedWarning, SolverError
-from ._lti import freqresp, is_discrete
+from ._lti import (advance, as_statespace, element, freqresp, is_discrete, leading_zero_samples,
+                   minimal_realization, signal_name, system_name)
 from ._util import check_choice, check_finite_array, check_int, check_positive, describe
 
 __all__ = ["fit_frequency_response", "reduce_model", "FrequencyFitResult", "ReductionResult"]
@@ -541,10 +550,16 @@ class FrequencyFitResult:
         for (i, j), (gain, zeros, facs) in sorted(self.factors.items()):
             zs = " ".join(_fmt_zero(z) for z in zeros)
             ds = " ".join("(" + " + ".join(_fmt_factor(f)) + ")" for f in facs)
-            lines.append(f"  {outputs[i]} <- {inputs[j]}: order {self.orders[i, j]}/{self.num_orders[i, j]}, "
-                         f"rel. error {self.rel_error[i, j]:.3g}")
-            lines.append(f"      {gain:.6g} {zs} / {ds or '1'}")
+            lines.append(f"  {outputs[i]} <- {inputs[j]}: order {self.orders[i, j]}/{self.num_orders[i, j]}"
+                         f"{self._element_note(i, j)}, rel. error {self.rel_error[i, j]:.3g}")
+            lines.append(f"      {gain:.6g} {zs} / {ds or '1'}{self._formula_suffix(i, j)}")
         return "\n".join(lines)
+
+    def _element_note(self, i, j) -> str:
+        return ""
+
+    def _formula_suffix(self, i, j) -> str:
+        return ""
 
     def __repr__(self) -> str:
         return (f"<{type(self).__name__}: {self.model.noutputs}x{self.model.ninputs}, orders "
@@ -611,19 +626,119 @@ class FrequencyFitResult:
 
 @dataclass(repr=False)
 class ReductionResult(FrequencyFitResult):
-    """Result of :func:`reduce_model`: a :class:`FrequencyFitResult` plus the model that was reduced.
+    """Result of :func:`reduce_model`: a :class:`FrequencyFitResult` plus the model that was reduced, the dead
+    times kept outside the reduced model, and what a model file needs to keep (``docs/method.md`` §9.3).
+
+    The reduced element ``(i, j)`` is ``model[i, j](s) exp(-io_delay[i, j] s)``: ``model`` is the rational,
+    delay-free part, and the reduced model acts on the same signals (same operating point, scaling and
+    preprocessing ``history``) as the model it came from.
 
     Attributes
     ----------
-    original : control.StateSpace or control.TransferFunction
-        The model that was reduced (unchanged).
+    original : control.StateSpace, control.TransferFunction or control.FrequencyResponseData
+        The model that was reduced (unchanged; the ``.model`` of an estimation result).
     original_order : int
-        Its number of states (state space) or the largest element denominator degree (transfer function).
+        Its number of states (state space) or the largest element denominator degree (transfer function); dead-time
+        shift registers included.
+    element_orders : ndarray of int (n_outputs, n_inputs)
+        Order of each element of the original without its dead time (states of a minimal realisation): the largest
+        order an element can be reduced to.
+    d2c : str
+        How a sampled model was fitted: ``"zoh"`` (exact ZOH continuous equivalent), ``"response"`` (its response
+        at ``exp(j omega dt)``), ``"mixed"`` (per element, see ``d2c_elements``); ``"continuous"`` otherwise.
+    d2c_elements : ndarray of str (n_outputs, n_inputs)
+        The same per element.
+    io_delay : ndarray (n_outputs, n_inputs)
+        Dead time [s] of each reduced element, not inside ``model``: the dead time separated from the original
+        (``dead_time_samples * dt``) plus the dead times given outside it (``io_delay`` of :func:`reduce_model`,
+        ``io_delay`` of a reduced result).  :func:`sysid.save_model` stores it as the file's ``io_delay``.
+    dead_time_samples : ndarray of int (n_outputs, n_inputs)
+        The part of ``io_delay`` that was inside the sampled original, in samples (zeros for a continuous one).
+    dt : float
+        Sample time of the original [s] (0 for a continuous one).
+    history, input_units, output_units
+        Those of the estimation result that was reduced (empty / None for a bare model), the history with the
+        reduction appended; ``sysid.save_model(path, res)`` writes them, so a reduced file keeps the operating
+        point.  For a model read with ``load_model(path, info=True)``, save the reduced model as ``sysid reduce``
+        does: ``save_model(out, res.model, history=info["history"], io_delay=res.io_delay, physical=True,
+        scaling=...)`` with the operating point and scaling from *info*.
+    weight_kind : str
+        The error weight used: ``"none"``, ``"paper"``, ``"model"`` or ``"array"``.
     """
 
     original: object = None
     original_order: int = 0
     d2c: str = "continuous"
+    element_orders: np.ndarray | None = None
+    d2c_elements: np.ndarray | None = None
+    io_delay: np.ndarray | None = None
+    dead_time_samples: np.ndarray | None = None
+    dt: float = 0.0
+    history: list = field(default_factory=list)
+    input_units: list | None = None
+    output_units: list | None = None
+    weight_kind: str = "none"
+
+    def __post_init__(self):
+        shape = self.orders.shape
+        if self.io_delay is None:
+            self.io_delay = np.zeros(shape)
+        if self.dead_time_samples is None:
+            self.dead_time_samples = np.zeros(shape, dtype=int)
+        if self.d2c_elements is None:
+            self.d2c_elements = np.full(shape, self.d2c, dtype=object)
+
+    @property
+    def has_dead_time(self) -> bool:
+        """True when some reduced element has a dead time (``io_delay > 0``)."""
+        return bool(np.any(self.io_delay > 0))
+
+    def to_discrete(self, dt=None) -> control.StateSpace:
+        """The reduced model sampled with a zero-order hold at *dt* (default: the original's), with its dead times
+        as exact shift registers (:func:`sysid.add_io_delay`): the model to simulate against sampled data.
+
+        Raises ValueError when a dead time is not a whole number of samples of *dt* (then approximate it, e.g.
+        with ``control.pade``, on :attr:`model`).
+        """
+        from ._modelio import add_io_delay
+
+        if dt is None:
+            if not self.dt:
+                raise ValueError("the original model is continuous: give the sample time dt [s]")
+            dt = self.dt
+        dt = check_positive("dt", dt)
+        d = self.io_delay / dt
+        if not np.allclose(d, np.round(d), rtol=0, atol=1e-6):
+            raise ValueError(f"the dead times {self.io_delay.tolist()} s are not whole multiples of dt = {dt:g} s; "
+                             f"approximate them on .model instead (e.g. control.pade)")
+        ss = control.sample_system(as_statespace(self.model), dt, method="zoh")
+        ss = control.ss(ss.A, ss.B, ss.C, ss.D, dt, inputs=list(self.model.input_labels),
+                        outputs=list(self.model.output_labels))
+        return add_io_delay(ss, np.round(d).astype(int))
+
+    def to_dict(self) -> dict:
+        """The reduction as a JSON-ready dict (what ``sysid reduce`` stores in the model file's ``meta``)."""
+        from ._data import jsonable
+
+        inputs, outputs = self._labels()
+        return jsonable({
+            "weight": self.weight_kind, "d2c": self.d2c,
+            "omega_min": float(self.omega[0]), "omega_max": float(self.omega[-1]), "n_omega": int(self.omega.size),
+            "original_order": int(self.original_order), "element_orders": self.element_orders,
+            "orders": self.orders, "num_orders": self.num_orders, "rel_error": self.rel_error,
+            "common_denominator": bool(self.common_denominator), "io_delay": self.io_delay,
+            "dead_time_samples": self.dead_time_samples,
+            "factors": [{"output": outputs[i], "input": inputs[j], "gain": g, "zeros": list(z), "den_factors": f,
+                         "io_delay": float(self.io_delay[i, j])}
+                        for (i, j), (g, z, f) in sorted(self.factors.items())],
+        })
+
+    def to_dataframe(self) -> pd.DataFrame:
+        """One row per element: orders, gain, zeros, poles (rad/s), dead time [s] and weighted errors."""
+        df = super().to_dataframe()
+        df.insert(df.columns.get_loc("gain"), "dead_time", [float(self.io_delay[i, j])
+                                                            for (i, j) in sorted(self.factors)])
+        return df
 
     def _curve_labels(self, i, j):
         """Legend names: the model that was reduced and the reduced model, each with its order."""
@@ -632,15 +747,41 @@ class ReductionResult(FrequencyFitResult):
         else:
             kind = ", sampled" if is_discrete(self.original) else ""
             first = f"model (order {self.original_order}{kind})"
+        if self.dead_time_samples[i, j]:
+            first += ", dead time removed"
         return first, f"reduced model (order {self.orders[i, j]})"
 
+    def _element_note(self, i, j) -> str:
+        d = float(self.io_delay[i, j])
+        if d <= 0:
+            return ""
+        k = int(self.dead_time_samples[i, j])
+        return f", dead time {d:.6g} s" + (f" ({k} samples inside the model)" if k else "")
+
+    def _formula_suffix(self, i, j) -> str:
+        d = float(self.io_delay[i, j])
+        return f" * exp(-{d:.6g} s)" if d > 0 else ""
+
     def summary(self) -> str:
-        kind = (f"a discrete (dt = {self.original.dt:g} s; fitted through "
-                f"{'its exact ZOH continuous equivalent' if self.d2c == 'zoh' else 'its response at exp(j w dt)'})"
-                if is_discrete(self.original) else "a continuous")
+        if is_discrete(self.original):
+            how = {"zoh": "its exact ZOH continuous equivalent", "response": "its response at exp(j w dt)",
+                   "mixed": "its exact ZOH continuous equivalent where one exists, else its response at "
+                            "exp(j w dt)"}[self.d2c]
+            kind = f"a discrete (dt = {self.dt:g} s; fitted through {how})"
+        else:
+            kind = "a continuous"
         what = ("frequency-response data" if isinstance(self.original, control.FrequencyResponseData) else
                 f"model of order {self.original_order}")
         head = f"Model reduction of {kind} {what} to continuous elements of orders {self.orders.tolist()}"
+        if np.any(self.dead_time_samples):
+            head += ("\n  dead times kept outside the rational part [s]: "
+                     f"{np.round(self.io_delay, 12).tolist()} (docs/method.md §9.3)")
+        elif self.has_dead_time:
+            head += f"\n  dead times outside the model [s]: {np.round(self.io_delay, 12).tolist()}"
+        if self.d2c == "mixed":
+            inputs, outputs = self._labels()
+            head += "\n  fitted through the response at exp(j w dt) (no ZOH equivalent): " + ", ".join(
+                f"{outputs[i]} <- {inputs[j]}" for i, j in np.argwhere(self.d2c_elements == "response"))
         return head + "\n" + super().summary()
 
 
@@ -670,13 +811,14 @@ def _fmt_factor(f) -> list[str]:
 
 def fit_frequency_response(omega, response, *, orders, num_orders=None, weight=None, common_denominator=False,
                            stable=True, fixed_zeros=None, max_order=8, tol=1e-3, sk_iterations=50,
-                           refine=True, inputs=None, outputs=None, name=None) -> FrequencyFitResult:
+                           refine=True, biproper=None, inputs=None, outputs=None,
+                           name=None) -> FrequencyFitResult:
     """Fit a continuous-time rational transfer matrix to frequency-response data.
 
     Minimises ``sum_k w_k^2 |H_ij(j omega_k) - N_ij(j omega_k) / D_ij(j omega_k)|^2`` for every element (or, with
     ``common_denominator``, the sum over the elements of one output with ``D_i`` shared): Sanathanan--Koerner
     iterations in the scaled variable ``s / omega0``, then Levenberg--Marquardt on the true criterion
-    (``docs/method.md`` §9).
+    (``docs/method.md`` §9.1-9.2).
 
     Parameters
     ----------
@@ -686,11 +828,11 @@ def fit_frequency_response(omega, response, *, orders, num_orders=None, weight=N
         ``H(j omega)``; finite.
     orders : int, array of int (n_outputs, n_inputs), or "auto"
         Denominator degree per element (per output with ``common_denominator``, where every element of a row must
-        then have the same order).  ``"auto"`` scans 1..``max_order`` and keeps the smallest order whose weighted
-        relative error is <= *tol* (the least error when none is).
+        then have the same order).  ``"auto"`` scans 1..``max_order`` (0 only where ``max_order`` is 0) and keeps
+        the smallest order whose weighted relative error is <= *tol* (the least error when none is).
     num_orders : int or array of int, optional
-        Numerator degree per element, fixed zeros included; default ``orders - 1`` (strictly proper, as eq. (19)).
-        Must not exceed *orders* (improper fits are refused).
+        Numerator degree per element, fixed zeros included; default ``orders - 1`` (strictly proper, as eq. (19)),
+        or ``orders`` where *biproper* is set.  Must not exceed *orders* (improper fits are refused).
     weight : None, "paper", SISO python-control model, or array (n_omega,) / (n_omega, n_outputs, n_inputs)
         Error weight ``w``; a model is used through ``|w(j omega)|``; "paper" is the paper's ``GW``
         (:func:`sysid.paper.reduction_weight`); None is 1.
@@ -701,14 +843,22 @@ def fit_frequency_response(omega, response, *, orders, num_orders=None, weight=N
     fixed_zeros : sequence of complex, or dict ``{(i, j): sequence}``, optional
         Zeros [rad/s] held fixed (roots of the numerator, e.g. ``[0.0105]`` for eq. (19)); a sequence applies to
         every element.  Complex zeros must come with their conjugates.
-    max_order, tol : int, float
-        Scan range and acceptance level for ``orders="auto"``.
+    max_order : int or array of int (n_outputs, n_inputs)
+        Largest order tried by ``orders="auto"``, for all elements or per element (with ``common_denominator``
+        the largest of an output's elements applies to that output).
+    tol : float
+        Acceptance level of ``orders="auto"`` (default 1e-3, for noise-free responses; :func:`reduce_model`
+        defaults to :data:`AUTO_TOL`).
     sk_iterations : int
         Most Sanathanan--Koerner iterations.
     refine : bool
         Run the Levenberg--Marquardt refinement (default True).
+    biproper : bool or array of bool (n_outputs, n_inputs), optional
+        Elements whose default numerator degree (and that of the ``orders="auto"`` scan) is ``orders`` instead of
+        ``orders - 1``: elements with a direct term.
     inputs, outputs, name : optional
-        Signal names and model name of the result's ``TransferFunction``.
+        Signal names and model name of the result's ``TransferFunction`` (any text: a ``"."``, which
+        python-control refuses in names, becomes ``"_"``).
 
     Returns
     -------
@@ -752,21 +902,43 @@ def fit_frequency_response(omega, response, *, orders, num_orders=None, weight=N
     tol = check_positive("tol", tol)
     Z = _fixed_zeros(fixed_zeros, shape)
     n_fixed = np.array([[Z[(i, j)].size for j in range(nu)] for i in range(ny)])
+    if biproper is None:
+        bip = np.zeros(shape, dtype=int)
+    else:
+        bip = np.array(biproper, dtype=object)
+        if bip.ndim == 0:
+            bip = np.full(shape, bip.item(), dtype=object)
+        if bip.shape != shape or not all(isinstance(v, (bool, np.bool_)) for v in bip.ravel()):
+            raise ValueError(f"biproper must be True/False or an array of them of shape {shape}, got "
+                             f"{describe(biproper)}")
+        bip = bip.astype(bool).astype(int)
 
     auto = isinstance(orders, str)
     if auto:
         if orders != "auto":
             raise ValueError(f"orders must be an integer, an array of integers or 'auto', got {orders!r}")
         if num_orders is not None:
-            raise ValueError("num_orders cannot be given with orders='auto' (the scan uses orders - 1)")
-        max_order = check_int("max_order", max_order, minimum=1)
-        candidates = list(range(max(1, int(n_fixed.max()) + 1), max_order + 1))
-        if not candidates:
-            raise ValueError(f"orders='auto' with max_order={max_order} cannot hold {int(n_fixed.max())} fixed "
-                             f"zeros in a strictly proper fit")
+            raise ValueError("num_orders cannot be given with orders='auto' (the scan uses orders - 1, or orders "
+                             "where biproper is set)")
+        cap = _per_element("max_order", max_order, shape, minimum=0)
+        if np.ndim(np.array(max_order, dtype=object)) == 0 and cap.flat[0] < 1:
+            raise ValueError(f"max_order must be >= 1, got {max_order!r}")
+        if common:
+            cap = np.repeat(cap.max(axis=1, keepdims=True), nu, axis=1)
+            n_fixed_row = np.repeat(n_fixed.max(axis=1, keepdims=True), nu, axis=1)
+        else:
+            n_fixed_row = n_fixed
+        candidates = {}
+        for idx in np.ndindex(shape):
+            lo = int(n_fixed_row[idx]) + 1 if n_fixed_row[idx] else (1 if cap[idx] >= 1 else 0)
+            candidates[idx] = list(range(lo, int(cap[idx]) + 1))
+            if not candidates[idx]:
+                raise ValueError(f"orders='auto' with max_order={int(cap[idx])} for element {idx} cannot hold "
+                                 f"{int(n_fixed_row[idx])} fixed zeros in a strictly proper fit")
     else:
         n_arr = _per_element("orders", orders, shape, minimum=0)
-        m_arr = n_arr - 1 if num_orders is None else _per_element("num_orders", num_orders, shape, minimum=0)
+        m_arr = n_arr - 1 + bip if num_orders is None else _per_element("num_orders", num_orders, shape,
+                                                                          minimum=0)
         if num_orders is None:
             m_arr = np.maximum(m_arr, 0)
         if np.any(m_arr > n_arr):
@@ -815,8 +987,8 @@ def fit_frequency_response(omega, response, *, orders, num_orders=None, weight=N
     for unit_idx in units:
         if auto:
             tried, chosen = [], None
-            for n in candidates:
-                res = run(unit_idx, n, [n - 1] * len(unit_idx))
+            for n in candidates[unit_idx[0]]:
+                res = run(unit_idx, n, [max(n - 1 + bip[idx], 0) for idx in unit_idx])
                 rel = float(np.sqrt(res["cost"] / res["unit"].norm2)) if res["unit"].norm2 > 0 else 0.0
                 tried.append((n, rel))
                 if chosen is None or rel < chosen[1]:
@@ -827,7 +999,7 @@ def fit_frequency_response(omega, response, *, orders, num_orders=None, weight=N
             key = unit_idx[0] if not common else (unit_idx[0][0], None)
             scan[key] = tried
             n_sel, res = chosen[0], chosen[2]
-            m_sel = [n_sel - 1] * len(unit_idx)
+            m_sel = [max(n_sel - 1 + bip[idx], 0) for idx in unit_idx]
         else:
             n_sel = int(n_arr[unit_idx[0]])
             m_sel = [int(m_arr[idx]) for idx in unit_idx]
@@ -873,11 +1045,11 @@ def fit_frequency_response(omega, response, *, orders, num_orders=None, weight=N
                       IllConditionedWarning, stacklevel=2)
     kw = {}
     if inputs is not None:
-        kw["inputs"] = list(inputs)
+        kw["inputs"] = [signal_name(v) for v in inputs]
     if outputs is not None:
-        kw["outputs"] = list(outputs)
-    if name is not None:
-        kw["name"] = name
+        kw["outputs"] = [signal_name(v) for v in outputs]
+    if system_name(name) is not None:
+        kw["name"] = system_name(name)
     model = control.tf(nums, dens, **kw)
     fitted = freqresp(model, omega)
     err = np.sqrt(np.sum((W * np.abs(H - fitted)) ** 2, axis=0))
@@ -962,114 +1134,303 @@ def _d2c_zoh(model) -> control.StateSpace:
 
 
 def _reduced_name(model) -> str | None:
-    base = str(getattr(model, "name", "") or "").replace("$converted", "")
-    return f"{base}_reduced" if base and not base.startswith("sys[") else None
+    base = system_name(getattr(model, "name", None))
+    return f"{base}_reduced" if base else None
 
 
-def _reduce_frd(model, orders, *, weight, omega, d2c, **kw) -> ReductionResult:
+_LTI = (control.StateSpace, control.TransferFunction, control.FrequencyResponseData)
+
+
+def _source(obj):
+    """(python-control model, estimation result or None) from a model or anything with a ``.model`` attribute."""
+    if isinstance(obj, _LTI):
+        return obj, None
+    model = getattr(obj, "model", None)
+    if isinstance(model, _LTI):
+        return model, obj
+    raise TypeError(f"model must be a python-control StateSpace, TransferFunction or FrequencyResponseData, or an "
+                    f"estimation result with a .model attribute (OBFResult, SubspaceResult, ARXResult, "
+                    f"ReductionResult), got {type(obj).__name__}")
+
+
+def _weight_kind(weight) -> str:
+    if weight is None:
+        return "none"
+    if isinstance(weight, str):
+        return weight
+    if isinstance(weight, _LTI):
+        return "model"
+    return "array"
+
+
+def _external_delay(io_delay, result, shape) -> np.ndarray:
+    """Dead times [s] outside the model: the *io_delay* argument plus a result's own ``io_delay``."""
+    from ._modelio import _delay_matrix
+
+    total = np.zeros(shape)
+    if io_delay is not None:
+        total = total + _delay_matrix("io_delay", io_delay, *shape)
+    extra = getattr(result, "io_delay", None) if result is not None else None
+    if extra is not None:
+        total = total + _delay_matrix("io_delay of the result", extra, *shape)
+    return total
+
+
+def _poles_at_zero(E) -> int:
+    """Number of poles of the sampled minimal realisation *E* at ``z = 0`` (dead-time states)."""
+    if E.nstates == 0:
+        return 0
+    return int(np.sum(np.abs(np.linalg.eigvals(np.asarray(E.A, dtype=float))) <= 1e-9))
+
+
+def _delay_free_elements(ss, result, dead_times, labels):
+    """Dead time [samples] inside each element of the sampled *ss* and the element without it (minimal
+    realisation): ``(d, {(i, j): StateSpace})``.
+
+    ``"separate"``: the estimator's own record (``result.delays``) when there is one; else read from the impulse
+    response.  An element whose first ``k >= 1`` samples are zero has ``k - 1`` samples of dead time (a sampled
+    strictly proper element starts one sample late: the hold), or ``k`` when that leaves fewer poles at ``z = 0``
+    in the rest (a direct term behind the dead time); one that starts at once has none.  An array is checked
+    against the impulse response.
+    """
+    shape = (ss.noutputs, ss.ninputs)
+    lead = leading_zero_samples(ss)
+
+    def part(idx, k):
+        return minimal_realization(advance(element(ss, *idx), k))
+
+    if isinstance(dead_times, str) and dead_times == "fit":
+        d = np.zeros(shape, dtype=int)
+    elif isinstance(dead_times, str):
+        given = getattr(result, "delays", None) if result is not None else None
+        if given is not None and np.shape(given) == shape:
+            d = np.round(np.asarray(given, dtype=float)).astype(int)
+            what = "the estimation result's dead times"
+        else:
+            d = np.maximum(lead - 1, 0)
+            parts = {}
+            for idx in np.ndindex(shape):
+                parts[idx] = part(idx, d[idx])
+                if lead[idx] >= 1 and _poles_at_zero(parts[idx]):
+                    alt = part(idx, lead[idx])
+                    if _poles_at_zero(alt) < _poles_at_zero(parts[idx]):
+                        d[idx], parts[idx] = lead[idx], alt
+            return d, parts
+    else:
+        d = _per_element("dead_times", dead_times, shape, minimum=0)
+        what = "dead_times"
+    if np.any(d > lead):
+        i, j = (int(v) for v in np.argwhere(d > lead)[0])
+        inputs, outputs = labels
+        raise ValueError(f"{what} give {d[i, j]} samples for {outputs[i]} <- {inputs[j]}, but its impulse response "
+                         f"is non-zero at sample {lead[i, j]}: not a dead time of {d[i, j]} samples")
+    return d, {idx: part(idx, d[idx]) for idx in np.ndindex(shape)}
+
+
+def _reduce_frd(model, result, orders, *, weight, omega, d2c, dead_times, ext, **kw) -> ReductionResult:
     """reduce_model for measured frequency-response data: fit on the data's own frequencies."""
     if omega is not None:
         raise ValueError("omega cannot be given for FrequencyResponseData: the fit uses the data's own frequencies "
                          "(no interpolation)")
-    if d2c not in ("auto", "zoh", "response"):
-        raise ValueError(f"d2c must be one of ['auto', 'response', 'zoh'], got {describe(d2c)}")
     if is_discrete(model) and d2c == "zoh":
         raise ValueError("d2c='zoh' needs a state-space or transfer-function model; frequency-response data of a "
                          "sampled system can only be fitted directly (d2c='response')")
+    if not isinstance(dead_times, str):
+        raise ValueError("dead_times cannot be given for FrequencyResponseData (its dead time is part of the data); "
+                         "reduce a state-space or transfer-function model instead")
     w = np.asarray(model.omega, dtype=float)
     H = np.moveaxis(np.asarray(model.frdata), -1, 0)
     fit = fit_frequency_response(w, H, orders=orders, weight=weight, inputs=list(model.input_labels),
                                  outputs=list(model.output_labels), name=_reduced_name(model), **kw)
+    shape = fit.orders.shape
+    used = "response" if is_discrete(model) else "continuous"
+    dt = 0.0 if not is_discrete(model) else (1.0 if model.dt is True else float(model.dt))
     return ReductionResult(**{f: getattr(fit, f) for f in fit.__dataclass_fields__}, original=model,
-                           original_order=0, d2c="response" if is_discrete(model) else "continuous")
+                           original_order=0, d2c=used, element_orders=np.zeros(shape, dtype=int),
+                           io_delay=ext, dt=dt, weight_kind=_weight_kind(weight),
+                           **_carried(result, fit, used, np.zeros(shape, dtype=int), dt))
 
 
-def reduce_model(model, orders, *, weight="paper", omega=None, d2c="auto", num_orders=None,
-                 common_denominator=False, stable=True, fixed_zeros=None, max_order=8, tol=1e-3,
-                 refine=True) -> ReductionResult:
-    """Reduce a python-control model to low-order continuous-time elements by weighted frequency-response fitting.
+def _carried(result, fit, used, d, dt) -> dict:
+    """History (with the reduction appended) and units of the estimation result that was reduced."""
+    history = list(getattr(result, "history", None) or []) if result is not None else []
+    history.append({"step": "reduce_model", "orders": fit.orders.tolist(), "num_orders": fit.num_orders.tolist(),
+                    "d2c": used, "dead_time_s": (d * dt).tolist(),
+                    "omega": [float(fit.omega[0]), float(fit.omega[-1]), int(fit.omega.size)]})
+    units = {}
+    for key in ("input_units", "output_units"):
+        v = getattr(result, key, None) if result is not None else None
+        units[key] = None if v is None else [str(u) for u in v]
+    return {"history": history, **units}
 
-    The model's response is evaluated on *omega* (``s = j omega``, or ``z = exp(j omega dt)`` for a sampled model,
-    whose grid must stay at or below the Nyquist frequency ``pi/dt``) and fitted with
-    :func:`fit_frequency_response`; the paper reduces its GOBF model this way with the weight ``GW``
-    (section 4.3), arriving at eq. (19).
+
+#: default acceptance level of orders="auto" in reduce_model: weighted relative error of 2 %
+AUTO_TOL = 0.02
+
+
+def reduce_model(model, orders, *, weight=None, omega=None, d2c="auto", dead_times="separate", io_delay=None,
+                 num_orders=None, common_denominator=False, stable=True, fixed_zeros=None, max_order=8,
+                 tol=AUTO_TOL, refine=True) -> ReductionResult:
+    """Reduce a model to low-order continuous-time elements with dead times, by weighted frequency-response
+    fitting (``docs/method.md`` §9).
+
+    The dead time of each element of a sampled model (shift-register states, i.e. leading zero samples of its
+    impulse response) is separated first and kept outside the fit: element ``(i, j)`` of the result is
+    ``res.model[i, j](s) * exp(-res.io_delay[i, j] s)``, so a first- or second-order element plus dead time
+    (FOPDT, SOPDT) is reachable.  The delay-free part is mapped to the continuous model whose ZOH sampling it is
+    (exact) and evaluated on *omega*; a continuous model is evaluated at ``s = j omega``.  That response is fitted
+    with :func:`fit_frequency_response`.
 
     Parameters
     ----------
-    model : control.StateSpace, control.TransferFunction or control.FrequencyResponseData
-        Continuous or discrete, any order; not modified.  Frequency-response data are fitted on their own
-        frequencies (*omega* must then be None; ``original_order`` is reported as 0).
+    model : python-control model or estimation result
+        ``StateSpace``, ``TransferFunction`` or ``FrequencyResponseData``, continuous or sampled, SISO or MIMO, any
+        order; or an estimation result with a ``.model`` (:class:`sysid.OBFResult`, :class:`sysid.SubspaceResult`,
+        :class:`sysid.ARXResult`, :class:`ReductionResult`), whose dead times, history and units are used and
+        carried over.  Not modified.  Frequency-response data are fitted on their own frequencies (*omega* must
+        be None).
     orders : int, array of int (n_outputs, n_inputs), or "auto"
-        Denominator degree of each reduced element (see :func:`fit_frequency_response`).  A transfer-function
-        element cannot be "reduced" to more than its own order, nor a state-space model to more than its number of
-        states.
-    weight : "paper" (default, ``GW`` of :func:`sysid.paper.reduction_weight`), None, SISO model, or array
-        Error weight.
+        Denominator degree of each reduced element.  An element cannot be "reduced" to more than its own order
+        without its dead time (``res.element_orders``).  ``"auto"`` scans 1..min(*max_order*, that order) per
+        element and keeps the smallest order whose weighted relative error is <= *tol* (the least error if none
+        is).
+    weight : None (default), "paper", SISO python-control model, or array
+        Error weight ``|w(j omega)|``; None weighs every frequency of the grid alike.  ``"paper"`` is the
+        distillation-column study's ``GW(s)`` (:func:`sysid.paper.reduction_weight`), which emphasises that
+        plant's crossover decade around 1e-3 rad/s; choose a weight for the band that matters for your plant.
     omega : array_like, optional
-        Frequency grid [rad/s]; default :func:`default_grid` (200 log-spaced points around the model's poles,
-        up to Nyquist for a sampled model).
-    num_orders, common_denominator, stable, fixed_zeros, max_order, tol, refine
+        Frequency grid [rad/s]; default :func:`default_grid`: 200 log-spaced points from the model's time
+        constants (0.1 x the slowest to 10 x the fastest pole), up to the Nyquist frequency ``pi/dt`` of a
+        sampled model.
+    d2c : {"auto", "zoh", "response"}
+        Sampled models: fit the exact ZOH continuous equivalent of the delay-free part (``"zoh"``), or its
+        response at ``z = exp(j omega dt)`` (``"response"``), or the first where it exists, per element
+        (``"auto"``).
+    dead_times : "separate" (default), "fit", or array of int (n_outputs, n_inputs)
+        ``"separate"``: the dead time [samples] inside a sampled model is taken from the estimation result
+        (``result.delays``) or read from the impulse response (an element whose first ``k >= 1`` samples are zero
+        has ``k - 1`` samples of dead time: a sampled strictly proper element starts one sample late) and kept out
+        of the fit.  ``"fit"`` leaves it inside, for the rational fit to approximate (e.g. by right-half-plane
+        zeros).  An array gives the dead times inside the model in samples (e.g. a model file's
+        ``internal_delay_samples``).
+    io_delay : float or array_like, optional
+        Dead times [s] outside *model* (e.g. a model file's ``io_delay``), added to ``res.io_delay``.
+    num_orders : int or array of int, optional
+        Numerator degree per element; default ``orders - 1`` (strictly proper), or ``orders`` for an element whose
+        delay-free part has a direct term (e.g. a feedthrough behind a dead time).
+    common_denominator, stable, fixed_zeros, refine
         As in :func:`fit_frequency_response`.
+    max_order : int or array of int
+        Largest order tried by ``orders="auto"`` (default 8; each element also stops at its own order).
+    tol : float
+        Acceptance level of ``orders="auto"`` (default :data:`AUTO_TOL` = 0.02: the weighted relative error
+        ``||w (H - G)|| / ||w H||`` of 2 %, well below the uncertainty of a model estimated from plant data).
 
     Returns
     -------
     ReductionResult
-        ``.model`` is a continuous ``TransferFunction`` with the model's signal names; ``.factors`` holds gain,
-        zeros and denominator factors per element in the layout of :data:`sysid.paper.EQ19`.
+        ``.model`` is a continuous ``TransferFunction`` with the model's signal names, without dead times;
+        ``.io_delay`` holds them [s]; ``.factors`` holds gain, zeros and denominator factors per element in the
+        layout of :data:`sysid.paper.EQ19`; ``.history``, ``.input_units``, ``.output_units`` come from an
+        estimation result, so that :func:`sysid.save_model` writes a file on the same signals (operating point,
+        scaling) as the model that was reduced.
 
     Examples
     --------
-    >>> import sysid
-    >>> res = sysid.reduce_model(sysid.paper.plant(), 3, fixed_zeros=[0.0105])
-    >>> res.max_rel_error < 1e-8
-    True
+    >>> import control, sysid
+    >>> plant = control.tf([2.0], [50.0, 1.0])                        # 2 / (50 s + 1), with a 30 s dead time:
+    >>> Gd = sysid.add_io_delay(control.sample_system(plant, 10.0), 3)
+    >>> res = sysid.reduce_model(Gd, "auto")
+    >>> res.orders.tolist(), res.io_delay.tolist()
+    ([[1]], [[30.0]])
     """
-    if isinstance(model, control.FrequencyResponseData):
-        return _reduce_frd(model, orders, weight=weight, omega=omega, d2c=d2c, num_orders=num_orders,
-                           common_denominator=common_denominator, stable=stable, fixed_zeros=fixed_zeros,
-                           max_order=max_order, tol=tol, refine=refine)
-    if not isinstance(model, (control.StateSpace, control.TransferFunction)):
-        raise TypeError(f"model must be a python-control StateSpace, TransferFunction or FrequencyResponseData, "
-                        f"got {type(model).__name__}")
-    ny, nu = model.noutputs, model.ninputs
-    total = _model_order(model)
+    lti, result = _source(model)
+    check_choice("d2c", d2c, {"auto", "zoh", "response"})
+    if isinstance(dead_times, str):
+        check_choice("dead_times", dead_times, {"separate", "fit"})
+    ny, nu = lti.noutputs, lti.ninputs
+    shape = (ny, nu)
+    ext = _external_delay(io_delay, result, shape)
+    fit_kw = dict(num_orders=num_orders, common_denominator=common_denominator, stable=stable,
+                  fixed_zeros=fixed_zeros, tol=tol, refine=refine)
+    if isinstance(lti, control.FrequencyResponseData):
+        return _reduce_frd(lti, result, orders, weight=weight, omega=omega, d2c=d2c, dead_times=dead_times,
+                           ext=ext, max_order=max_order, **fit_kw)
+    total = _model_order(lti)
+    discrete = is_discrete(lti)
+    dt = (1.0 if lti.dt is True else float(lti.dt)) if discrete else 0.0
+    labels = (list(lti.input_labels), list(lti.output_labels))
+    if not discrete and not isinstance(dead_times, str):
+        raise ValueError("dead_times in samples need a sampled model; a continuous rational model has no dead "
+                         "time inside it (give dead times outside it with io_delay [s])")
+
+    # the delay-free elements (minimal realisations) and their orders
+    ss = as_statespace(lti)
+    if discrete:
+        d, elements = _delay_free_elements(ss, result, dead_times, labels)
+    else:
+        d = np.zeros(shape, dtype=int)
+        elements = None if isinstance(lti, control.TransferFunction) else \
+            {idx: minimal_realization(element(ss, *idx)) for idx in np.ndindex(shape)}
+    if elements is None:
+        limit = _element_orders(lti)                     # a continuous element's order is its denominator's
+    else:
+        limit = np.array([[elements[(i, j)].nstates for j in range(nu)] for i in range(ny)])
+    direct = np.abs(np.asarray(ss.D, dtype=float)) if elements is None else \
+        np.array([[abs(float(np.asarray(elements[(i, j)].D)[0, 0])) for j in range(nu)] for i in range(ny)])
     if not isinstance(orders, str):
-        n_arr = _per_element("orders", orders, (ny, nu), minimum=0)
-        el = _element_orders(model)
-        limit = el if el is not None else np.full((ny, nu), total)
+        n_arr = _per_element("orders", orders, shape, minimum=0)
         if np.any(n_arr > limit):
             i, j = np.argwhere(n_arr > limit)[0]
+            extra = " without its dead time" if d[i, j] else ""
             raise ValueError(f"orders[{i}][{j}] = {n_arr[i, j]} exceeds the order {limit[i, j]} of that element of "
-                             f"the model: nothing to reduce")
+                             f"the model{extra}: nothing to reduce")
+    else:
+        max_order = np.minimum(_per_element("max_order", max_order, shape, minimum=1), limit)
+
     if omega is None:
-        omega = default_grid(model)
+        omega = default_grid(lti)
     omega = _check_omega(omega)
-    if is_discrete(model):
-        dt = 1.0 if model.dt is True else float(model.dt)
-        if omega[-1] > np.pi / dt * (1 + 1e-12):
-            raise ValueError(f"omega must stay at or below the Nyquist frequency pi/dt = {np.pi / dt:.6g} rad/s of "
-                             f"the sampled model, got {omega[-1]:.6g}")
-    target, used = model, "continuous"
-    if is_discrete(model):
-        check_choice("d2c", d2c, {"auto", "zoh", "response"})
-        used = "response"
-        if d2c in ("auto", "zoh"):
-            try:
-                target, used = _d2c_zoh(model), "zoh"
-            except ValueError:
-                if d2c == "zoh":
-                    raise
-    elif d2c not in ("auto", "zoh", "response"):
-        raise ValueError(f"d2c must be one of ['auto', 'response', 'zoh'], got {describe(d2c)}")
-    H = freqresp(target, omega)
+    if discrete and omega[-1] > np.pi / dt * (1 + 1e-12):
+        raise ValueError(f"omega must stay at or below the Nyquist frequency pi/dt = {np.pi / dt:.6g} rad/s of "
+                         f"the sampled model, got {omega[-1]:.6g}")
+
+    used = np.full(shape, "continuous" if not discrete else "response", dtype=object)
+    H = None
+    if not discrete:
+        H = freqresp(lti, omega)
+    elif not np.any(d) and d2c in ("auto", "zoh"):
+        try:                                    # the whole model at once, when it has a ZOH equivalent
+            H = freqresp(_d2c_zoh(lti), omega)
+            used[:] = "zoh"
+        except ValueError:
+            H = None
+    elif not np.any(d):
+        H = freqresp(lti, omega)
+    if H is None:                               # element by element, without dead times
+        H = np.empty((omega.size, ny, nu), dtype=complex)
+        for (i, j), E in elements.items():
+            target = E
+            if d2c in ("auto", "zoh"):
+                try:
+                    target, used[i, j] = _d2c_zoh(E), "zoh"
+                except ValueError as exc:
+                    if d2c == "zoh":
+                        raise ValueError(f"{labels[1][i]} <- {labels[0][j]}: {exc}") from None
+            H[:, i, j] = freqresp(target, omega)[:, 0, 0]
     if not np.all(np.isfinite(H)):
         k = int(np.argwhere(~np.isfinite(H))[0][0])
         raise ValueError(f"the model's frequency response is not finite at omega = {omega[k]:.6g} rad/s "
                          f"(a pole on the grid)")
-    fit = fit_frequency_response(omega, H, orders=orders, num_orders=num_orders, weight=weight,
-                                 common_denominator=common_denominator, stable=stable, fixed_zeros=fixed_zeros,
-                                 max_order=max_order, tol=tol, refine=refine, inputs=list(model.input_labels),
-                                 outputs=list(model.output_labels),
-                                 name=_reduced_name(model))
-    return ReductionResult(**{f: getattr(fit, f) for f in fit.__dataclass_fields__}, original=model,
-                           original_order=total, d2c=used)
+    # elements with a direct term (e.g. a feedthrough behind a dead time) get a numerator of the denominator's
+    # degree by default: a strictly proper fit would spend a pole far outside the grid on it
+    peak = np.max(np.abs(H), axis=0)
+    biproper = direct > 1e-8 * np.where(peak > 0, peak, np.inf)
+    fit = fit_frequency_response(omega, H, orders=orders, weight=weight, max_order=max_order, biproper=biproper,
+                                 inputs=labels[0], outputs=labels[1], name=_reduced_name(lti), **fit_kw)
+    kinds = set(used.ravel().tolist())
+    used_all = kinds.pop() if len(kinds) == 1 else "mixed"
+    return ReductionResult(**{f: getattr(fit, f) for f in fit.__dataclass_fields__}, original=lti,
+                           original_order=total, d2c=used_all, element_orders=limit, d2c_elements=used,
+                           io_delay=d * dt + ext, dead_time_samples=d, dt=dt, weight_kind=_weight_kind(weight),
+                           **_carried(result, fit, used_all, d, dt))

@@ -7,6 +7,7 @@ Frequency responses are returned as ``(n_omega, n_outputs, n_inputs)`` complex a
 from __future__ import annotations
 
 import copyreg
+import re
 
 import numpy as np
 import control
@@ -15,7 +16,34 @@ import scipy.signal
 
 from ._util import check_finite_array
 
-__all__ = ["freqresp", "simulate", "as_statespace", "is_discrete", "io_names"]
+__all__ = ["freqresp", "simulate", "as_statespace", "is_discrete", "io_names", "system_name", "signal_name",
+           "markov_parameters", "minimal_realization", "element", "advance", "leading_zero_samples"]
+
+# suffixes python-control appends to the names of derived systems, and its generic names ("sys[12]")
+_DERIVED_SUFFIX = re.compile(r"(\$(converted|sampled|copy|indexed|minreal|scaled|reduced))+$")
+_GENERIC_NAME = re.compile(r"^sys\[\d+\]$")
+
+
+def system_name(name) -> str | None:
+    """A system name python-control accepts, from any text (e.g. a file name or a model file's free-text name).
+
+    python-control reserves ``"."`` for the names of subsystems in interconnections and refuses it in a system
+    name; it is replaced by ``"_"``.  Surrounding white space and the suffixes python-control appends to derived
+    systems (``"$converted"``, ``"$sampled"``, ...) are dropped.  Returns None (python-control then picks its own
+    generic name) for None, an empty name, or a generic name such as ``"sys[12]"``, which identifies nothing.
+    """
+    if name is None:
+        return None
+    text = _DERIVED_SUFFIX.sub("", str(name).strip()).strip()
+    if not text or _GENERIC_NAME.match(text):
+        return None
+    return text.replace(".", "_")
+
+
+def signal_name(name) -> str:
+    """A signal (input or output) name python-control accepts: ``"."`` replaced by ``"_"`` (see
+    :func:`system_name`)."""
+    return str(name).replace(".", "_")
 
 
 def _rebuild_statespace(A, B, C, D, dt, inputs, outputs, states, name):
@@ -104,6 +132,119 @@ def _tf_to_block_ss(sys: "control.TransferFunction") -> "control.StateSpace":
         pos += m
     return control.ss(A, B, C, D, sys.dt, inputs=list(sys.input_labels), outputs=list(sys.output_labels),
                       name=sys.name)
+
+
+def markov_parameters(sys, n_samples: int) -> np.ndarray:
+    """Impulse-response samples ``h_0 = D``, ``h_k = C A^(k-1) B`` of a sampled model, shape
+    ``(n_samples, n_outputs, n_inputs)``.
+
+    Zeros that the structure of ``A, B, C`` implies (a shift register in front of the dynamics) come out as exact
+    zeros: every product in them has a zero factor.
+    """
+    ss = as_statespace(sys)
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (ss.A, ss.B, ss.C, ss.D))
+    n_samples = int(n_samples)
+    out = np.zeros((max(n_samples, 0), C.shape[0], B.shape[1]))
+    if n_samples <= 0:
+        return out
+    out[0] = D
+    X = B
+    for k in range(1, n_samples):
+        out[k] = C @ X
+        X = A @ X
+    return out
+
+
+def leading_zero_samples(sys, rtol: float = 1e-12) -> np.ndarray:
+    """Number of leading impulse-response samples ``h_0, h_1, ...`` that are zero, per element of a sampled model
+    (an ``(n_outputs, n_inputs)`` int array; 0 for an element that is identically zero).
+
+    A sample counts as zero when ``|h_k| <= rtol * max_k |h_k|`` over the first ``2 n + 2`` samples (``n``
+    states): the structural zeros of a shift register are exact, and a model of order ``n`` whose samples
+    ``h_0 .. h_n`` are all zero is zero.
+    """
+    ss = as_statespace(sys)
+    h = markov_parameters(ss, 2 * ss.nstates + 2)
+    ref = np.max(np.abs(h), axis=0)
+    nonzero = np.abs(h) > rtol * ref[None]
+    first = np.argmax(nonzero, axis=0)
+    return np.where(ref > 0, first, 0).astype(int)
+
+
+def element(sys, i: int, j: int) -> control.StateSpace:
+    """The SISO element ``(i, j)`` of *sys* as a ``StateSpace`` (same ``A``; not minimal)."""
+    ss = as_statespace(sys)
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (ss.A, ss.B, ss.C, ss.D))
+    return control.ss(A, B[:, [j]], C[[i]], D[[i]][:, [j]], ss.dt, inputs=[ss.input_labels[j]],
+                      outputs=[ss.output_labels[i]])
+
+
+def advance(sys, d: int) -> control.StateSpace:
+    """``z^d G(z)`` for a sampled SISO model whose first *d* impulse-response samples are zero: the model without
+    a dead time of *d* samples.
+
+    With ``h_k = C A^(k-1) B``, the realisation ``(A, A^d B, C, C A^(d-1) B)`` has the samples ``h_(k+d)``.  The
+    states that only carried the dead time (a shift register) become unreachable or unobservable; remove them
+    with :func:`minimal_realization`.
+    """
+    ss = as_statespace(sys)
+    d = int(d)
+    if d < 0:
+        raise ValueError(f"d must be >= 0 samples, got {d}")
+    if d == 0:
+        return ss
+    A, B, C = (np.asarray(m, dtype=float) for m in (ss.A, ss.B, ss.C))
+    Bd = B
+    for _ in range(d - 1):
+        Bd = A @ Bd
+    Dd = C @ Bd
+    Bd = A @ Bd
+    return control.ss(A, Bd, C, Dd, ss.dt, inputs=list(ss.input_labels), outputs=list(ss.output_labels))
+
+
+def _reachable(A, B, C, tol):
+    """Orthogonal staircase: ``(Q' A Q, Q' B, C Q)`` with ``Q`` an orthonormal basis of the reachable subspace.
+
+    Each step adds the part of ``(A - s I) Q_new`` orthogonal to the basis (``s`` the mean eigenvalue; the shift
+    does not change the subspace and keeps the digits of a slow sampled model with ``A`` close to ``I``) whose
+    singular values exceed *tol* times ``||A - s I||`` (``||B||`` for the first step).
+    """
+    n = A.shape[0]
+    nb = float(np.linalg.norm(B, 2)) if B.size else 0.0
+    if n == 0 or nb == 0.0:
+        return np.zeros((0, 0)), np.zeros((0, B.shape[1])), np.zeros((C.shape[0], 0))
+    shift = float(np.trace(A)) / n
+    As = A - shift * np.eye(n)
+    na = max(float(np.linalg.norm(As, 2)), np.finfo(float).tiny)
+    Q = np.zeros((n, 0))
+    V, thresh = B, tol * nb
+    while Q.shape[1] < n:
+        for _ in range(2):                      # re-orthogonalise once: classical Gram-Schmidt twice is enough
+            V = V - Q @ (Q.T @ V)
+        U, s, _ = np.linalg.svd(V, full_matrices=False)
+        r = int(np.sum(s > thresh))
+        if r == 0:
+            break
+        U = U[:, :r]
+        Q = np.hstack([Q, U])
+        V, thresh = As @ U, tol * na
+    Q = Q[:, :n]
+    return Q.T @ A @ Q, Q.T @ B, C @ Q
+
+
+def minimal_realization(sys, tol: float = 1e-10) -> control.StateSpace:
+    """A minimal realisation of *sys*: the unreachable, then the unobservable states removed (orthogonal
+    staircase, Van Dooren 1981), keeping ``dt`` and the signal names.
+
+    *tol* is relative (module of :func:`_reachable`): states are removed only when they are unreachable or
+    unobservable to that precision, e.g. the shift-register states left by :func:`advance`, or exactly cancelling
+    pole-zero pairs.
+    """
+    ss = as_statespace(sys)
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (ss.A, ss.B, ss.C, ss.D))
+    A, B, C = _reachable(A, B, C, tol)
+    At, Ct, Bt = _reachable(A.T, C.T, B.T, tol)
+    return control.ss(At.T, Bt.T, Ct.T, D, ss.dt, inputs=list(ss.input_labels), outputs=list(ss.output_labels))
 
 
 def io_names(sys) -> tuple[list[str], list[str]]:

@@ -22,7 +22,10 @@ Keys of the document (all present; arrays as nested lists, row-major):
 ``io_delay``       ``(n_outputs, n_inputs)`` dead times [s] applied to the data as a shift before fitting, and so
                    *not* inside the matrices (total delay of ``G_ij`` = its own dynamics + ``io_delay[i][j]``)
 ``io_delay_samples`` the same in samples for a sampled model (``null`` for continuous time)
-``name``, ``meta`` free text and a JSON object (e.g. fit figures) given by the caller
+``internal_delay_samples`` (optional) dead times the estimator built into ``A, B, C, D`` as shift-register
+                   states, in samples, for information (they are part of the model)
+``name``, ``meta`` free text (any characters; :func:`load_model` turns it into a valid python-control system
+                   name) and a JSON object (e.g. fit figures, ``meta.reduction`` of a reduced model)
 ``created_by``     ``"sysid <version>"``
 
 This mirrors what MATLAB keeps in an ``idss`` object (``InputName``, ``InputUnit``, ``IODelay``, ``Ts``) and what
@@ -40,7 +43,7 @@ import numpy as np
 
 from ._data import history_scaling, jsonable
 from ._errors import DataError
-from ._lti import as_statespace, freqresp, is_discrete
+from ._lti import as_statespace, freqresp, is_discrete, signal_name, system_name
 from ._util import describe
 
 __all__ = ["save_model", "load_model", "add_io_delay"]
@@ -168,6 +171,8 @@ def _history_delays(history: list[dict], inputs: list[str], outputs: list[str], 
 
 def _auto_meta(result, meta):
     """The caller's *meta*, completed (never overridden) with what an estimation result reports about itself."""
+    from ._freqfit import ReductionResult
+
     out = {}
     if result is not None:
         out["estimator"] = type(result).__name__
@@ -175,8 +180,57 @@ def _auto_meta(result, meta):
             val = getattr(result, key, None)
             if val is not None and not callable(val):
                 out[key] = val
+        if isinstance(result, ReductionResult):
+            out["reduction"] = result.to_dict()
     out.update(meta or {})
-    return out
+    return _json_meta(out)
+
+
+def _json_meta(value, where: str = "meta"):
+    """*value* as plain JSON (dicts with string keys, lists, str, int, float, bool, None): numpy values converted,
+    non-finite numbers stored as null; anything else is refused (a model file never holds a Python repr)."""
+    if isinstance(value, dict):
+        return {str(k): _json_meta(v, f"{where}[{k!r}]") for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_meta(v, f"{where}[{k}]") for k, v in enumerate(value)]
+    value = jsonable(value)
+    if isinstance(value, (dict, list)):
+        return _json_meta(value, where)
+    if value is None or isinstance(value, (str, bool, int)):
+        return value
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    raise TypeError(f"{where} must be JSON data (dict, list, str, number, bool or None), got "
+                    f"{type(value).__name__}")
+
+
+def _scaling_override(scaling, n_y: int, n_u: int, defaults):
+    """``(L, R, y0, u0)`` from a *scaling* dict (keys as in the file's ``scaling``), missing keys from *defaults*."""
+    L, R, y0, u0 = defaults
+    if scaling is None:
+        return L, R, y0, u0
+    if not isinstance(scaling, dict):
+        raise TypeError(f"scaling must be a dict with output_scale, input_scale, y_offset, u_offset, got "
+                        f"{describe(scaling)}")
+    unknown = set(scaling) - {"output_scale", "input_scale", "y_offset", "u_offset", "convention"}
+    if unknown:
+        raise ValueError(f"scaling has unknown keys {sorted(unknown)!r}; expected output_scale, input_scale, "
+                         f"y_offset, u_offset")
+    out = []
+    for key, default, shape in (("output_scale", L, (n_y, n_y)), ("input_scale", R, (n_u, n_u)),
+                                ("y_offset", y0, (n_y,)), ("u_offset", u0, (n_u,))):
+        v = scaling.get(key)
+        if v is None:
+            out.append(default)
+            continue
+        arr = np.array(v, dtype=float)
+        if arr.shape != shape or not np.all(np.isfinite(arr)):
+            raise ValueError(f"scaling[{key!r}] must be a finite array of shape {shape}, got {describe(v)}")
+        out.append(arr)
+    for key, m in (("output_scale", out[0]), ("input_scale", out[1])):
+        if abs(np.linalg.det(m)) == 0:
+            raise ValueError(f"scaling[{key!r}] must be invertible")
+    return tuple(out)
 
 
 def _physical_units(given, from_result, history: list[dict], kind: str):
@@ -286,7 +340,7 @@ def add_io_delay(model, delay_samples) -> control.StateSpace:
 
 # ---------------------------------------------------------------------------------------------- save
 def save_model(path, result_or_model, *, history=None, input_units=None, output_units=None, io_delay=None,
-               name=None, meta=None, physical: bool = False, force: bool = True) -> Path:
+               name=None, meta=None, physical: bool = False, scaling=None, force: bool = True) -> Path:
     """Write a model file (JSON, format ``sysid.model/1``) atomically.
 
     Parameters
@@ -295,7 +349,9 @@ def save_model(path, result_or_model, *, history=None, input_units=None, output_
         Output file; written whole or not at all (a temporary file renamed on success).
     result_or_model : estimation result or control.StateSpace or control.TransferFunction
         An estimation result (anything with ``.model`` plus ``.history``, ``.input_units``, ``.output_units``,
-        e.g. from :func:`sysid.estimate_obf`) or a bare python-control model, sampled or continuous.
+        e.g. from :func:`sysid.estimate_obf`, or a :class:`sysid.ReductionResult`, whose dead times ``io_delay``
+        are stored and whose fit figures go to ``meta.reduction``) or a bare python-control model, sampled or
+        continuous.
         The model is taken to act on the signals of the data it was fitted on, i.e. *after* the preprocessing in
         its history; the scaling recorded there is undone, so the file maps physical input units to physical
         output units: ``G = L^-1 Gs R^-1`` (eq. (18) convention).
@@ -311,13 +367,18 @@ def save_model(path, result_or_model, *, history=None, input_units=None, output_
         delays applied to the data by ``shift`` steps of the history (plus ``result.io_delay`` if the result has
         one).  Given explicitly, it replaces that default.
     name : str, optional
-        Model name (default: the python-control name).
+        Model name, free text (default: the python-control name, unless it is a generic ``sys[N]``).
     meta : dict, optional
-        JSON-ready extra information (fit figures, data file, ...), stored under ``"meta"``.
+        Extra information (fit figures, data file, ...), stored under ``"meta"`` as a JSON object: numpy values
+        are converted, non-finite numbers stored as null; other objects raise TypeError.
     physical : bool, default False
         The model already maps physical units (e.g. a reduced model of one loaded with :func:`load_model`): the
         history is recorded, with its scaling so that ``load_model(scaled=True)`` still returns ``L G R``, but
         nothing is undone.
+    scaling : dict, optional
+        ``{"output_scale": L, "input_scale": R, "y_offset": y0, "u_offset": u0}`` (any subset; e.g. the values
+        :func:`load_model` reports with ``info=True``) in place of what the history records: the operating point
+        and scaling of the signals the model acts on.
     force : bool, default True
         Overwrite an existing file (``False``: raise ``FileExistsError``).
 
@@ -352,6 +413,7 @@ def save_model(path, result_or_model, *, history=None, input_units=None, output_
         output_units = _physical_units(output_units, getattr(result, "output_units", None), history, "output")
     if meta is not None and not isinstance(meta, dict):
         raise TypeError(f"meta must be a dict, got {type(meta).__name__}")
+    meta = _auto_meta(result, meta)
 
     dt = _dt_of(model)
     ss = as_statespace(model)
@@ -364,7 +426,7 @@ def save_model(path, result_or_model, *, history=None, input_units=None, output_
         if not np.all(np.isfinite(m)):
             raise ValueError(f"model matrix {key} must be finite, got non-finite entries")
 
-    L, R, y0, u0 = history_scaling(history, n_u, n_y)
+    L, R, y0, u0 = _scaling_override(scaling, n_y, n_u, history_scaling(history, n_u, n_y))
     Linv = np.linalg.inv(L)
     Rinv = np.linalg.inv(R)
     if not isinstance(physical, (bool, np.bool_)):
@@ -389,7 +451,7 @@ def save_model(path, result_or_model, *, history=None, input_units=None, output_
     doc: dict[str, Any] = {
         "format": FORMAT,
         "kind": "ss",
-        "name": str(name if name is not None else (ss.name or "")),
+        "name": str(name) if name is not None else (system_name(ss.name) or ""),
         "dt": dt,
         "n_states": int(A.shape[0]),
         "A": A, "B": Bp, "C": Cp, "D": Dp,
@@ -402,7 +464,7 @@ def save_model(path, result_or_model, *, history=None, input_units=None, output_
         "io_delay": delay,
         "io_delay_samples": delay_samples,
         "delay_note": "io_delay: dead times removed from the data by a shift before fitting; not inside A, B, C, D",
-        "meta": _auto_meta(result, meta),
+        "meta": meta,
         "created_by": f"sysid {__version__}",
     }
     internal = getattr(result, "delays", None) if result is not None else None
@@ -459,8 +521,8 @@ def _names_from(doc: dict, key: str, path) -> list[str]:
 def _parse(path) -> dict:
     """Read and validate a model file; returns a dict of numpy arrays and metadata."""
     doc = _read_doc(path)
-    inputs = _names_from(doc, "inputs", path)
-    outputs = _names_from(doc, "outputs", path)
+    inputs = [signal_name(v) for v in _names_from(doc, "inputs", path)]
+    outputs = [signal_name(v) for v in _names_from(doc, "outputs", path)]
     n_u, n_y = len(inputs), len(outputs)
     if n_u == 0 or n_y == 0:
         raise DataError(f"{path}: a model needs at least one input and one output, got {n_u} and {n_y}")
@@ -523,12 +585,38 @@ def _parse(path) -> dict:
             raise DataError(f"{path}: num and den must hold finite, non-empty coefficient lists")
         if any(not np.any(c != 0) for row in den for c in row):
             raise DataError(f"{path}: a denominator is identically zero")
-    meta = doc.get("meta", {})
+    meta = _read_meta(doc.get("meta"))
     internal = doc.get("internal_delay_samples")
+    if internal is not None:
+        try:
+            internal = np.array(internal, dtype=float).reshape(n_y, n_u)
+        except (TypeError, ValueError):
+            raise DataError(f"{path}: internal_delay_samples must be an ({n_y}, {n_u}) matrix of samples, got "
+                            f"{describe(internal)}") from None
+        if not np.all(np.isfinite(internal)) or np.any(internal < 0):
+            raise DataError(f"{path}: internal_delay_samples must hold finite delays >= 0, got "
+                            f"{internal.tolist()!r}")
     return dict(internal_delay_samples=internal, dt=dt, A=A, B=B, C=C, D=D, inputs=inputs, outputs=outputs,
                 input_units=input_units,
                 output_units=output_units, history=history, L=L, R=R, y_offset=y0, u_offset=u0, io_delay=delay,
-                kind=kind, num=num, den=den, name=str(doc.get("name", "")), meta=meta)
+                kind=kind, num=num, den=den, name="" if doc.get("name") is None else str(doc.get("name")),
+                meta=meta)
+
+
+def _read_meta(meta) -> dict:
+    """A file's ``meta`` as a dict: a JSON object as is; text holding a JSON object parsed; other text or values
+    (written by other tools) kept under ``"text"`` / ``"value"``."""
+    if meta is None:
+        return {}
+    if isinstance(meta, dict):
+        return meta
+    if isinstance(meta, str):
+        try:
+            parsed = json.loads(meta)
+        except ValueError:
+            parsed = None
+        return parsed if isinstance(parsed, dict) else {"text": meta}
+    return {"value": meta}
 
 
 def load_model(path, *, scaled: bool = False, as_ss: bool = False, with_delay: bool = False, info: bool = False):
@@ -554,9 +642,12 @@ def load_model(path, *, scaled: bool = False, as_ss: bool = False, with_delay: b
     Returns
     -------
     model : control.StateSpace or control.TransferFunction
-        With ``dt`` (0 for continuous time) and the stored signal names.
+        With ``dt`` (0 for continuous time), the stored signal names and the stored name as its system name.
+        Names are made valid for python-control, which refuses a ``"."`` in them (it becomes ``"_"``); a generic
+        or empty name leaves python-control's own.  ``info["name"]`` is the name as stored.
     info : dict
-        Only when ``info=True``.
+        Only when ``info=True``.  ``meta`` is always a dict (a file from another tool with a text ``meta`` gives
+        ``{"text": ...}``).
 
     Raises
     ------
@@ -571,7 +662,7 @@ def load_model(path, *, scaled: bool = False, as_ss: bool = False, with_delay: b
             raise TypeError(f"{arg} must be True or False, got {describe(val)}")
     p = _parse(path)
     dt = p["dt"]
-    names = dict(inputs=p["inputs"], outputs=p["outputs"], name=p["name"] or None)
+    names = dict(inputs=p["inputs"], outputs=p["outputs"], name=system_name(p["name"]))
     A, B, C, D = p["A"], p["B"], p["C"], p["D"]
     L, R = p["L"], p["R"]
     if scaled:
@@ -587,7 +678,7 @@ def load_model(path, *, scaled: bool = False, as_ss: bool = False, with_delay: b
             num = [[c * lr[i, j] for j, c in enumerate(row)] for i, row in enumerate(num)]
         tf = control.tf(num, den, dt, **names)
         # the two stored forms must describe the same system
-        omega = _check_freqs(dt)
+        omega = _check_freqs(dt, A)
         with np.errstate(all="ignore"):
             g_ss, g_tf = freqresp(ss, omega), freqresp(tf, omega)
         ok = np.isfinite(g_ss) & np.isfinite(g_tf)  # skip a frequency that happens to sit on a pole
@@ -610,8 +701,13 @@ def load_model(path, *, scaled: bool = False, as_ss: bool = False, with_delay: b
     return model, extra
 
 
-def _check_freqs(dt: float) -> np.ndarray:
-    """A few frequencies away from the unit circle's ends at which the stored forms are compared."""
+def _check_freqs(dt: float, A) -> np.ndarray:
+    """A few frequencies at which the stored forms are compared: away from the ends of the unit circle for a
+    sampled model; spread over the decades of the poles of a continuous one."""
     if dt > 0:
         return np.array([0.013, 0.31, 1.7]) / dt
-    return np.array([1e-4, 3e-3, 0.1, 2.9])
+    mag = np.abs(np.linalg.eigvals(A)) if np.size(A) else np.zeros(0)
+    mag = mag[mag > 0]
+    if mag.size == 0:
+        return np.array([0.013, 0.31, 1.7, 23.0])
+    return np.geomspace(mag.min() / 3.1, mag.max() * 2.9, 5)

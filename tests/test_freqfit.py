@@ -128,7 +128,7 @@ def test_eq19_recovered_with_fixed_rhp_zero_and_factors_in_eq19_layout():
 def test_padded_20th_order_model_reduces_back_to_third_order():
     """Transfer-function input: every element 7th order, reduced with GW to 3rd order."""
     P = zpk_tf(padded_zpk())
-    res = sysid.reduce_model(P, 3, omega=W200)            # weight defaults to the paper's GW
+    res = sysid.reduce_model(P, 3, omega=W200, weight="paper")   # the column's GW, given explicitly
     assert res.original_order == 7
     assert res.max_rel_error <= 1e-4
     # the reduced elements are eq. (19) again, up to the O(delta) perturbation of the padding
@@ -140,7 +140,7 @@ def test_padded_state_space_model_reduces_back_to_third_order():
     """The same padded plant as a 28-state block state space (cascade realisation of each element)."""
     P = block_ss({ij: cascade(*zpk) for ij, zpk in padded_zpk().items()}, 2, 2)
     assert P.nstates == 28
-    res = sysid.reduce_model(P, 3, omega=W200)
+    res = sysid.reduce_model(P, 3, omega=W200, weight="paper")
     assert res.max_rel_error <= 1e-4
     assert np.all(res.orders == 3)
 
@@ -154,13 +154,13 @@ def test_zoh_sampled_eq19_reduces_to_eq19_through_exact_zoh_inverse():
         Ad, Bd, Cd, Dd, _ = scipy.signal.cont2discrete((A, B, C, D), 60.0, method="zoh")
         els[ij] = control.ss(Ad, Bd, Cd, Dd, 60.0)
     Gd = block_ss(els, 2, 2, dt=60.0)
-    res = sysid.reduce_model(Gd, 3)
+    res = sysid.reduce_model(Gd, 3, weight="paper")
     assert res.d2c == "zoh"
     assert res.omega[-1] == pytest.approx(np.pi / 60)
     assert rel_coef_error(res.model, eq19_coefficients()) <= 1e-6
     # the direct fit of the response at exp(j w dt) is offered too; it cannot represent the ZOH's half-sample
     # lag with 3rd-order rational elements, so it is worse (measured: max weighted relative error 0.026)
-    direct = sysid.reduce_model(Gd, 3, d2c="response")
+    direct = sysid.reduce_model(Gd, 3, d2c="response", weight="paper")
     assert direct.d2c == "response"
     assert 1e-3 < direct.max_rel_error < 0.1
 
@@ -240,7 +240,7 @@ def test_stability_is_enforced_or_not():
 
 def test_order_scan_picks_the_smallest_sufficient_order():
     P = zpk_tf(padded_zpk())
-    res = sysid.reduce_model(P, "auto", omega=W200, tol=1e-4)
+    res = sysid.reduce_model(P, "auto", omega=W200, tol=1e-4, weight="paper")
     assert np.all(res.orders == 3)
     for ij, tried in res.order_scan.items():
         assert [n for n, _ in tried] == [1, 2, 3]
@@ -433,3 +433,218 @@ def test_frequency_response_data_are_fitted_on_their_own_frequencies():
     Gss = control.ss(A0, [[1.0]], [[1.0]], [[0.0]])
     sysid.reduce_model(Gss, 1)
     np.testing.assert_array_equal(Gss.A, A0)            # the caller's model is left alone
+
+
+# ------------------------------------------------------------------------------------------- dead times
+
+def pdt_element(gain, taus, theta, dt):
+    """Sampled (ZOH, scipy's matrix exponential) ``gain exp(-theta s) / prod(tau s + 1)`` with the dead time as a
+    shift register (theta a whole number of samples)."""
+    den = np.real(np.poly([-1.0 / t for t in taus]))
+    g = control.ss(control.tf([gain / np.prod(taus)], den))
+    gd = control.sample_system(g, dt, method="zoh")
+    return sysid.add_io_delay(gd, int(round(theta / dt)))
+
+
+def block_any(elements, ny, nu, dt, inputs=None, outputs=None):
+    """MIMO state space from SISO sampled elements {(i, j): StateSpace} (block diagonal, non-minimal)."""
+    import scipy.linalg
+    As, Bs, Cs = [], [], []
+    D = np.zeros((ny, nu))
+    for (i, j), e in elements.items():
+        A, B, C = np.asarray(e.A), np.asarray(e.B), np.asarray(e.C)
+        Bf = np.zeros((A.shape[0], nu))
+        Bf[:, j] = B[:, 0]
+        Cf = np.zeros((ny, A.shape[0]))
+        Cf[i, :] = C[0, :]
+        D[i, j] = float(np.asarray(e.D)[0, 0])
+        As.append(A), Bs.append(Bf), Cs.append(Cf)
+    kw = {} if inputs is None else dict(inputs=inputs, outputs=outputs)
+    return control.ss(scipy.linalg.block_diag(*As), np.vstack(Bs), np.hstack(Cs), D, dt, **kw)
+
+
+#: a 2x2 plant of first- and second-order elements with dead times that do not split into input and output delays
+#: (gain, time constants [s], dead time [s]); sampled at 10 s
+PDT = {(0, 0): (2.0, [50.0], 30.0), (0, 1): (-0.8, [120.0, 15.0], 0.0),
+       (1, 0): (0.6, [40.0, 25.0], 50.0), (1, 1): (1.5, [80.0], 20.0)}
+
+
+def test_fopdt_with_shift_register_comes_back_as_first_order_plus_dead_time():
+    """2 exp(-30 s) / (50 s + 1) sampled at 10 s, the dead time as 3 shift-register states (4 states in all): the
+    reduction keeps the dead time apart and finds the first-order element exactly."""
+    Gd = pdt_element(2.0, [50.0], 30.0, 10.0)
+    assert Gd.nstates == 4
+    res = sysid.reduce_model(Gd, "auto")
+    assert res.orders.tolist() == [[1]] and res.order_scan[(0, 0)][0][0] == 1
+    assert len(res.order_scan[(0, 0)]) == 1            # the delay-free element is first order: nothing to scan
+    np.testing.assert_allclose(res.io_delay, [[30.0]], rtol=0, atol=1e-12)
+    assert res.dead_time_samples.tolist() == [[3]] and res.element_orders.tolist() == [[1]]
+    assert res.d2c == "zoh"
+    np.testing.assert_allclose(res.model.den[0][0], [1.0, 1 / 50.0], rtol=1e-9)
+    np.testing.assert_allclose(res.model.num[0][0], [2.0 / 50.0], rtol=1e-9)
+    # sampled again with its dead time, the reduced model is the model it came from
+    w = np.geomspace(1e-3, 0.3, 40)
+    np.testing.assert_allclose(freqresp(res.to_discrete(), w), freqresp(Gd, w), rtol=1e-8)
+    assert "dead time 30 s" in res.summary() and "exp(-30 s)" in res.summary()
+    assert res.to_dataframe()["dead_time"].tolist() == [30.0]
+
+
+def test_mimo_fopdt_sopdt_with_non_splitting_dead_times_is_recovered():
+    dt = 10.0
+    Gd = block_any({ij: pdt_element(*spec, dt) for ij, spec in PDT.items()}, 2, 2, dt,
+                   inputs=["u1", "u2"], outputs=["y1", "y2"])
+    res = sysid.reduce_model(Gd, "auto")
+    assert res.orders.tolist() == [[1, 2], [2, 1]]
+    for (i, j), (gain, taus, theta) in PDT.items():
+        assert res.io_delay[i, j] == pytest.approx(theta, abs=1e-9)
+        poles = np.sort(np.roots(res.model.den[i][j]).real)
+        np.testing.assert_allclose(poles, np.sort([-1 / t for t in taus]), rtol=1e-7)
+        assert float(control.dcgain(res.model[i, j])) == pytest.approx(gain, rel=1e-8)
+    assert list(res.model.input_labels) == ["u1", "u2"]
+
+
+def test_dead_time_left_to_the_fit_needs_higher_orders():
+    """dead_times="fit" gives the old behaviour: the rational fit approximates the dead time (here badly at order
+    1), so the order scan climbs."""
+    Gd = pdt_element(2.0, [50.0], 30.0, 10.0)
+    one = sysid.reduce_model(Gd, 1, dead_times="fit")
+    assert np.all(one.io_delay == 0) and one.max_rel_error > 0.05
+    auto = sysid.reduce_model(Gd, "auto", dead_times="fit")
+    assert auto.orders[0, 0] > 1
+
+
+def test_explicit_dead_times_are_checked_against_the_impulse_response():
+    Gd = pdt_element(2.0, [50.0], 30.0, 10.0)
+    res = sysid.reduce_model(Gd, 1, dead_times=[[2]])          # part of the dead time separated, the rest fitted
+    assert res.io_delay.tolist() == [[20.0]]
+    with pytest.raises(ValueError, match="not a dead time of 5 samples"):
+        sysid.reduce_model(Gd, 1, dead_times=[[5]])
+    with pytest.raises(ValueError, match="dead_times must be one of|dead_times"):
+        sysid.reduce_model(Gd, 1, dead_times="keep")
+    with pytest.raises(ValueError, match="need a sampled model"):
+        sysid.reduce_model(paper.plant(), 3, dead_times=[[1, 1], [1, 1]])
+    with pytest.raises(ValueError, match="exceeds the order 1 of that element of the model without its dead time"):
+        sysid.reduce_model(Gd, 2)
+
+
+def test_dead_times_outside_the_model_are_added():
+    res = sysid.reduce_model(pdt_element(2.0, [50.0], 30.0, 10.0), 1, io_delay=60.0)
+    assert res.io_delay.tolist() == [[90.0]]
+    again = sysid.reduce_model(res, 1, io_delay=5.0)           # a reduced result carries its dead times
+    assert again.io_delay.tolist() == [[95.0]] and again.dead_time_samples.tolist() == [[0]]
+
+
+def _noisy_pdt_data(seed=1, n=1500, dt=10.0):
+    rng = np.random.default_rng(seed)
+    u = np.repeat(rng.choice([-1.0, 1.0], size=(n // 5, 2)), 5, axis=0)
+    G = block_any({ij: pdt_element(*spec, dt) for ij, spec in PDT.items()}, 2, 2, dt)
+    y = sysid._lti.simulate(G, u)
+    y = y + 0.01 * rng.standard_normal(y.shape)
+    return sysid.IOData(y=y, u=u, dt=dt, inputs=["u1", "u2"], outputs=["y1", "y2"], input_units=["V", "V"],
+                        output_units=["m", "K"])
+
+
+def test_every_result_type_and_model_kind_is_accepted():
+    data = _noisy_pdt_data()
+    delays = np.round(np.array([[PDT[(i, j)][2] for j in range(2)] for i in range(2)]) / 10).astype(int)
+    obf = sysid.estimate_obf(data, n_poles=3, delays=delays)
+    sub = sysid.estimate_subspace(data, 6, delays=[3, 0])
+    arx = sysid.estimate_arx(data, 2, 2, 1)
+    for result in (obf, sub, arx):
+        red = sysid.reduce_model(result, 2)
+        assert red.model.dt == 0 and red.orders.shape == (2, 2)
+        assert red.history[:-1] == list(result.history) and red.history[-1]["step"] == "reduce_model"
+        assert red.input_units == ["V", "V"] and red.output_units == ["m", "K"]
+    # OBF: the estimator's own dead times are used; reduced to the plant's orders, the GOBF model estimated from
+    # the noisy record gives the plant's gains and time constants back
+    red = sysid.reduce_model(obf, [[1, 2], [2, 1]])
+    np.testing.assert_allclose(red.io_delay, [[30.0, 0.0], [50.0, 20.0]])
+    assert red.d2c == "zoh" and red.max_rel_error < 0.01
+    for (i, j), (gain, taus, _) in PDT.items():
+        assert float(control.dcgain(red.model[i, j])) == pytest.approx(gain, rel=0.02)
+        np.testing.assert_allclose(np.sort(red.model[i, j].poles().real), np.sort([-1 / t for t in taus]),
+                                   rtol=0.05)
+    # a reduced result, python-control models (SISO, MIMO, continuous, sampled, tf and ss)
+    assert sysid.reduce_model(red, 1).io_delay.tolist() == red.io_delay.tolist()
+    for m in (paper.plant(), as_ss(paper.plant()), control.tf([1.0], [10.0, 1.0]),
+              control.sample_system(control.tf([1.0], [10.0, 1.0]), 1.0), sub.model):
+        assert sysid.reduce_model(m, 1).model.dt == 0
+    with pytest.raises(TypeError, match="estimation result with a .model"):
+        sysid.reduce_model(object(), 1)
+
+
+def as_ss(G):
+    return sysid._lti.as_statespace(G)
+
+
+def test_auto_picks_the_smallest_adequate_order_per_element():
+    """Elements of orders 2 (poles 80 x apart: order 1 is within 2 %) and 1: the scan stops at the first order within tol, per element,
+    and never goes above an element's own order."""
+    dt = 10.0
+    Gd = block_any({(0, 0): pdt_element(1.0, [200.0, 2.5], 40.0, dt), (0, 1): pdt_element(1.0, [30.0], 0.0, dt)},
+                   1, 2, dt)
+    for tol in (sysid._freqfit.AUTO_TOL, 1e-6):
+        res = sysid.reduce_model(Gd, "auto", tol=tol)
+        for idx, tried in res.order_scan.items():
+            chosen = int(res.orders[idx])
+            errs = dict(tried)
+            assert errs[chosen] <= tol
+            assert all(errs[n] > tol for n in errs if n < chosen)
+            assert max(errs) == chosen                   # the scan stopped there
+        assert res.orders[0, 1] == 1
+    coarse = sysid.reduce_model(Gd, "auto")
+    fine = sysid.reduce_model(Gd, "auto", tol=1e-6)
+    assert coarse.orders.tolist() == [[1, 1]] and fine.orders.tolist() == [[2, 1]]
+    assert sysid._freqfit.AUTO_TOL == 0.02
+
+
+def test_default_weight_is_none():
+    res = sysid.reduce_model(paper.plant(), 2, omega=W200)
+    assert res.weight_kind == "none" and np.all(res.weight == 1.0)
+    ref = sysid.fit_frequency_response(W200, freqresp(paper.plant(), W200), orders=2)
+    np.testing.assert_allclose(res.rel_error, ref.rel_error, rtol=1e-8)
+    gw = sysid.reduce_model(paper.plant(), 2, omega=W200, weight="paper")
+    assert gw.weight_kind == "paper" and not np.allclose(gw.rel_error, res.rel_error, rtol=1e-3)
+
+
+def test_default_grid_comes_from_the_model_not_the_column():
+    fast = control.tf([1.0], np.polymul([1.0, 50.0], [1.0, 800.0]))
+    w = default_grid(fast)
+    assert w[0] == pytest.approx(5.0) and w[-1] == pytest.approx(8000.0)
+    fast_d = control.sample_system(fast, 1e-4)
+    wd = default_grid(fast_d)
+    assert wd[-1] == pytest.approx(np.pi / 1e-4) and wd[0] == pytest.approx(5.0, rel=1e-6)
+    res = sysid.reduce_model(fast_d, 2)
+    assert res.omega[0] == pytest.approx(5.0, rel=1e-6) and res.max_rel_error < 1e-8
+
+
+def test_names_with_dots_become_valid_python_control_names():
+    res = sysid.fit_frequency_response(W200, freqresp(paper.plant(), W200), orders=3, name="gobf.v2",
+                                       inputs=["u.a", "u.b"], outputs=["y1", "y2"])
+    assert res.model.name == "gobf_v2" and list(res.model.input_labels) == ["u_a", "u_b"]
+
+
+def test_reduction_result_with_dead_times_pickles():
+    res = sysid.reduce_model(pdt_element(2.0, [50.0], 30.0, 10.0), 1)
+    back = pickle.loads(pickle.dumps(res))
+    assert back.io_delay.tolist() == [[30.0]] and back.summary() == res.summary()
+
+
+def test_direct_term_behind_a_dead_time_is_read_and_fitted_biproper():
+    """0.5 + 2/(50 s + 1) behind a 30 s dead time, sampled at 10 s: the impulse response starts at sample 3 with the
+    direct term, so the dead time is 3 samples (not 2 plus a left-over sample), and the reduced element is
+    biproper by default: exact at order 1."""
+    g = control.ss(control.tf([0.5, 0.5 / 50.0 + 2.0 / 50.0], [1.0, 1.0 / 50.0]))
+    Gd = sysid.add_io_delay(control.sample_system(g, 10.0), 3)
+    res = sysid.reduce_model(Gd, "auto")
+    assert res.io_delay.tolist() == [[30.0]] and res.orders.tolist() == [[1]] and res.num_orders.tolist() == [[1]]
+    np.testing.assert_allclose(res.model.num[0][0], [0.5, 0.05], rtol=1e-8)
+    np.testing.assert_allclose(res.model.den[0][0], [1.0, 0.02], rtol=1e-9)
+    strict = sysid.reduce_model(Gd, 1, num_orders=0)                 # strictly proper on request
+    assert strict.num_orders.tolist() == [[0]] and strict.max_rel_error > 0.1
+    w = np.logspace(-2, 1, 30)
+    H = 0.5 + 1.0 / (1j * w + 1)
+    fit = sysid.fit_frequency_response(w, H, orders=1, biproper=True)
+    np.testing.assert_allclose(fit.model.num[0][0], [0.5, 1.5], rtol=1e-9)
+    with pytest.raises(ValueError, match="biproper"):
+        sysid.fit_frequency_response(w, H, orders=1, biproper=[True, False])

@@ -54,7 +54,7 @@ def test_reduced_gobf_model_keeps_relh2_within_1p2_of_the_high_order_model():
     G0 = freqresp(true_d, W50)
     rel_high = rel_h2(freqresp(high, W50), G0)
 
-    red = sysid.reduce_model(high, 3)                       # weight GW, exact ZOH inverse of the GOBF model
+    red = sysid.reduce_model(high, 3, weight="paper")       # weight GW, exact ZOH inverse of the GOBF model
     assert red.d2c == "zoh" and np.all(red.orders == 3)
     red_d = zoh_elements({ij: (np.asarray(z, complex), np.concatenate([np.roots(f) for f in facs]), g)
                           for ij, (g, z, facs) in red.factors.items()})

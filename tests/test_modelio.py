@@ -307,3 +307,96 @@ def test_physical_model_keeps_history_and_scaled_view(tmp_path):
     b = json.loads((tmp_path / "q.json").read_text())
     for key in ("A", "B", "C", "D", "num", "den", "scaling", "history", "io_delay"):
         assert a[key] == b[key]
+
+
+# ---------------------------------------------------------------------------------------------- names, meta
+def test_any_stored_name_loads(tmp_path):
+    """python-control refuses '.' in system and signal names; a model file may hold any text there (free-text
+    names, names taken from file names)."""
+    p = sysid.save_model(tmp_path / "r.json", paper.plant(), name="reduced (eq. 19 form), physical units")
+    assert json.loads(p.read_text())["name"] == "reduced (eq. 19 form), physical units"   # stored as given
+    G, info = sysid.load_model(p, info=True)
+    assert G.name == "reduced (eq_ 19 form), physical units"
+    assert info["name"] == "reduced (eq. 19 form), physical units"
+    doc = json.loads(p.read_text())
+    doc.update(name="gas.json", inputs=["rate.in", "feed"], outputs=["co2.ppm", "x"])
+    (tmp_path / "odd.json").write_text(json.dumps(doc))
+    G2 = sysid.load_model(tmp_path / "odd.json", as_ss=True, with_delay=False)
+    assert G2.name == "gas_json" and list(G2.output_labels) == ["co2_ppm", "x"]
+    sysid.load_model(tmp_path / "odd.json")                              # the tf form too
+
+
+def test_generic_python_control_names_are_not_stored(tmp_path):
+    p = sysid.save_model(tmp_path / "g.json", control.ss([[-1.0]], [[1.0]], [[1.0]], [[0.0]]))
+    assert json.loads(p.read_text())["name"] == ""
+
+
+def test_meta_is_a_json_object(tmp_path):
+    meta = {"fit": np.array([81.5, np.nan]), "poles": np.array([0.9 + 0.1j]), "n": np.int64(3),
+            "nested": {"ok": np.bool_(True), "inf": float("inf")}}
+    p = sysid.save_model(tmp_path / "m.json", _discrete_plant(), meta=meta)
+    doc = json.loads(p.read_text())
+    assert doc["meta"] == {"fit": [81.5, None], "poles": {"real": [0.9], "imag": [0.1]}, "n": 3,
+                           "nested": {"ok": True, "inf": None}}
+    with pytest.raises(TypeError, match=r"meta\['bad'\] must be JSON data"):
+        sysid.save_model(tmp_path / "x.json", _discrete_plant(), meta={"bad": object()})
+    with pytest.raises(TypeError, match="meta must be a dict"):
+        sysid.save_model(tmp_path / "x.json", _discrete_plant(), meta="text")
+    # files written by other tools: a meta string is read back as a dict
+    for stored, expected in (('{"a": 1}', {"a": 1}), ("{'a': 1}", {"text": "{'a': 1}"}), (None, {})):
+        doc["meta"] = stored
+        (tmp_path / "s.json").write_text(json.dumps(doc))
+        assert sysid.load_model(tmp_path / "s.json", info=True)[1]["meta"] == expected
+
+
+def test_scaling_given_explicitly_replaces_the_history(tmp_path):
+    G = paper.plant()
+    L, R = paper.scaling()
+    sc = {"output_scale": np.asarray(L), "input_scale": np.asarray(R), "y_offset": [0.4, 0.2], "u_offset": [3, 0.04]}
+    p = sysid.save_model(tmp_path / "s.json", G, physical=True, scaling=sc)
+    _, info = sysid.load_model(p, info=True)
+    np.testing.assert_allclose(info["y_offset"], [0.4, 0.2])
+    np.testing.assert_allclose(info["input_scale"], R)
+    with pytest.raises(ValueError, match="shape"):
+        sysid.save_model(tmp_path / "x.json", G, scaling={"y_offset": [1.0]})
+    with pytest.raises(ValueError, match="unknown keys"):
+        sysid.save_model(tmp_path / "x.json", G, scaling={"offset": [1.0]})
+
+
+# ---------------------------------------------------------------------------------------------- reduced models
+def test_reduced_estimation_result_keeps_operating_point_history_and_dead_times(tmp_path):
+    """An OBF model fitted on scaled deviations, with dead times built in, reduced and saved: the file maps physical
+    units, keeps the offsets, the scaling and the history (with the reduction), and stores the dead times as
+    io_delay; it round-trips."""
+    dt = 10.0
+    G = control.ss(control.tf([0.04], [1.0, 0.02]))
+    Gd = sysid.add_io_delay(control.sample_system(G, dt), 3)          # 2 exp(-30 s) / (50 s + 1)
+    rng = np.random.default_rng(4)
+    u = np.repeat(rng.choice([-1.0, 1.0], size=(120, 1)), 5, axis=0) * 0.5
+    y = simulate(Gd, u)
+    data = sysid.IOData(y + 7.0, u + 2.0, dt, inputs=["q"], outputs=["T"], input_units=["l/s"], output_units=["K"])
+    pre = sysid.scale(sysid.remove_means(data), output_scale=4.0, input_scale=0.5)
+    res = sysid.estimate_obf(pre, poles=[[np.exp(-0.02 * dt)]], delays=[[3]])
+    red = sysid.reduce_model(res, 1)
+    assert red.io_delay.tolist() == [[30.0]]
+    path = sysid.save_model(tmp_path / "red.json", red)
+    doc = json.loads(path.read_text())
+    assert isinstance(doc["meta"], dict) and doc["meta"]["reduction"]["io_delay"] == [[30.0]]
+    assert doc["io_delay"] == [[30.0]] and doc["dt"] == 0 and doc["kind"] == "tf"
+    assert [h["step"] for h in doc["history"]][-2:] == ["estimate_obf", "reduce_model"]
+    model, info = sysid.load_model(path, info=True)
+    np.testing.assert_allclose(info["y_offset"], [np.mean(y + 7.0)], rtol=1e-12)   # what remove_means took off
+    np.testing.assert_allclose(info["u_offset"], [np.mean(u + 2.0)], rtol=1e-12)
+    assert info["input_units"] == ["l/s"] and info["output_units"] == ["K"]
+    # physical units: the plant, 2 / (50 s + 1) (the pole was given; the gain is estimated from a record that does
+    # not start at rest after mean removal); scaled: the model that was reduced
+    np.testing.assert_allclose(model.den[0][0], [1.0, 0.02], rtol=1e-6)
+    np.testing.assert_allclose(model.num[0][0], [0.04], rtol=3e-3)
+    _resp_close(sysid.load_model(path, scaled=True), red.model, np.logspace(-3, -0.5, 20), rtol=1e-9)
+    # save -> load -> save keeps everything
+    sysid.save_model(tmp_path / "again.json", model, history=info["history"], io_delay=info["io_delay"],
+                     physical=True, meta=info["meta"], input_units=info["input_units"],
+                     output_units=info["output_units"])
+    again = json.loads((tmp_path / "again.json").read_text())
+    for key in ("num", "den", "scaling", "history", "io_delay", "meta", "input_units"):
+        assert again[key] == doc[key], key

@@ -79,7 +79,7 @@ def main(argv=None) -> int:
     cases = {
         "baseline": lambda: freqresp(G, omega),
         "eq19": lambda: sysid.fit_frequency_response(omega, H, orders=3, weight="paper"),
-        "padded": lambda: sysid.reduce_model(P, 3, omega=omega),
+        "padded": lambda: sysid.reduce_model(P, 3, omega=omega, weight="paper"),
         "zoh": lambda: sysid.reduce_model(Gd, 3),
     }
     results = {}
