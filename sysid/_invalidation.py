@@ -513,9 +513,9 @@ def _noise_arg(noise_bound, model, data, x0):
     return check_nonnegative("noise_bound", noise_bound), False
 
 
-def _problem(model, data, structure, weight, x0="zero", with_info=False, x0_vector=None):
-    """(v, z, p, TG, cG, N) of the Toeplitz problem for one experiment (and the initial-state info, with the
-    pieces :func:`_refine_x0` needs).  *x0_vector*: a given initial state of the nominal model."""
+def _problem(model, data, structure, weight, with_info=False):
+    """(v, z, p, TG, cG, N) of the Toeplitz problem for one experiment, the model at rest (and the pieces the
+    initial-state handling needs: :func:`_variants`)."""
     exps = as_experiments(data)
     if len(exps) != 1:
         raise ValueError(f"invalidate needs one contiguous experiment, got {len(exps)} (segments of a log with gaps"
@@ -530,17 +530,8 @@ def _problem(model, data, structure, weight, x0="zero", with_info=False, x0_vect
     u = np.asarray(d.u, float)
     y = np.asarray(d.y, float)
     N = d.n_samples
-    yG, free, x0_info = initial_state_fit(G, u, y, x0 if x0_vector is None else "zero")
-    if x0_vector is not None and G.nstates:
-        from .estimation._ssfilter import ss_free
-
-        free = ss_free(np.asarray(G.A, float), np.asarray(G.C, float), N) @ np.asarray(x0_vector, float)
-        x0_info["x0"] = "estimated"
-    x0_info["forced"] = yG
-    x0_info["G"] = G
-    # the nominal output includes its free response from the estimated initial state: y = (I + W Delta)(G u +
-    # O x0) + d for the output-multiplicative structure
-    yG = yG + free
+    yG = simulate(G, u)
+    x0_info = {"forced": yG, "G": G, "u": u, "y": y}
     v = y - yG
     W = None
     if weight is not None:
@@ -793,29 +784,15 @@ def invalidate(model, data, *, structure: str = "output-multiplicative", weight=
     max_iter = check_int("max_iter", max_iter, minimum=1)
     if n_fft is not None:
         n_fft = check_int("n_fft", n_fft, minimum=2)
-    # at rest first; with x0="estimate", or "auto" on a record that does not start at rest, the model's free
-    # response from an unknown initial state is a nuisance (any multiple of the free-response regressors O is
-    # admitted beside the noise), and the uncertainty then also acts on the free response found (two passes)
-    v, z, p, TG, cG, N, info = _problem(model, data, structure, weight, "zero", with_info=True)
-    e0 = as_experiments(data)[0]
-    rest = initial_state_fit(info["G"], np.asarray(e0.u, float), np.asarray(e0.y, float), x0)[2]
     runs, err = [], None
-    if rest["x0"] != "estimated":
+    for kind, v, z, Q, N, info in _variants(model, data, structure, weight, x0, alpha):
         try:
-            runs.append(("zero", v, z, None) + _solve(v, z, p, TG, cG, alpha, n_fft=n_fft, tol=tol,
-                                                      max_iter=max_iter))
+            runs.append((kind, v, z, Q) + _solve(v, z, info["p"], info["TG"], info["cG"], alpha, n_fft=n_fft,
+                                                 tol=tol, max_iter=max_iter, Q=Q))
         except SolverError as exc:
-            err = exc
-    else:
-        Q = _free_basis(info["G"], N)
-        zk = z
-        if structure == "output-multiplicative":
-            zk = z + info["filt"](_free_response_estimate(info, v, z, p, alpha, tol, max_iter))
-        try:
-            runs.append(("estimated", v, zk, Q) + _solve(v, zk, p, TG, cG, alpha, n_fft=n_fft, tol=tol,
-                                                        max_iter=max_iter, Q=Q))
-        except SolverError as exc:
-            err = exc
+            err = err or exc
+    rest = info["rest"]
+    cG = info["cG"]
     if not runs:
         raise err
     kind, vb, zb, Qb, gam, cert, iters, status, K, _ = min(runs, key=lambda r: r[4])
@@ -826,6 +803,29 @@ def invalidate(model, data, *, structure: str = "output-multiplicative", weight=
                               n_fft=K, iterations=sum(r[6] for r in runs), status=status, certificate_=cert,
                               witness_=wit, options=dict(tol=tol, max_iter=max_iter, n_fft=K), x0=kind,
                               noise_bound_estimated=estimated, notes=_x0_notes(x0, rest, kind))
+
+
+def _variants(model, data, structure, weight, x0, alpha):
+    """The problems to solve for the initial-state option *x0*: the model at rest always (one admissible initial
+    state), and, with ``"estimate"`` or ``"auto"`` on a record that does not start at rest, the problem with the
+    model's free response admitted beside the noise (``Q`` its basis) and, for the output-multiplicative structure,
+    the uncertainty acting on the free response found (:func:`_free_response_estimate`).  Yields
+    ``(kind, v, z, Q, N, info)``."""
+    check_choice("x0", x0, _X0)
+    v, z, p, TG, cG, N, info = _problem(model, data, structure, weight, with_info=True)
+    info.update(p=p, TG=TG, cG=cG)
+    rest = initial_state_fit(info["G"], info["u"], info["y"], x0)[2]
+    info["rest"] = rest
+    yield "zero", v, z, None, N, info
+    if rest["x0"] == "estimated":
+        zk = z
+        Q = _free_basis(info["G"], N)
+        if structure == "output-multiplicative":
+            info["free"] = _free_response_estimate(info, v, z, p, alpha, 1e-3, 1000)
+            zk = z + info["filt"](info["free"])
+        else:                        # Delta does not act on the free response: least squares on v is unbiased
+            info["free"] = (Q @ (Q.T @ v.ravel())).reshape(v.shape)
+        yield "estimated", v, zk, Q, N, info
 
 
 def _conv(h: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -897,6 +897,9 @@ def _free_basis(G, N: int) -> np.ndarray:
 
 
 def _x0_notes(x0, info, kind) -> list[str]:
+    if kind == "zero" and info["x0"] == "estimated":
+        return ["the record was tested as not starting at rest, but admitting the model's free response did not "
+                "lower gamma_min: the at-rest value is reported"]
     if kind == "estimated":
         why = (f"the record does not start at rest (the initial-state response explains {info['statistic']:.3g} "
                f"residual variances, above the 99 % level {info['threshold']:.3g}); " if x0 == "auto" else "")
@@ -916,16 +919,27 @@ def invalidation_curve(model, data, noise_bounds, *, structure: str = "output-mu
     a = check_finite_array("noise_bounds", noise_bounds, ndim=1)
     if a.size == 0 or np.any(a < 0):
         raise ValueError(f"noise_bounds must be a non-empty list of numbers >= 0, got {noise_bounds!r}")
-    check_choice("x0", x0, _X0)
-    v, z, p, TG, cG, N = _problem(model, data, structure, weight, x0)
     order = np.argsort(a)[::-1]
-    gam = np.empty(a.size)
-    low = np.empty(a.size)
-    state = None
-    for i in order:
-        gam[i], _, _, _, _, state = _solve(v, z, p, TG, cG, float(a[i]), n_fft=n_fft, tol=tol,
-                                           max_iter=max_iter, state=state)
-        low[i] = min(_lower_bound(v, z, float(a[i]), cG)[0], gam[i])
+    gam = np.full(a.size, np.inf)
+    low = np.full(a.size, np.inf)
+    err = None
+    # every admissible initial-state variant (:func:`_variants`); per bound the smallest certified gamma_min
+    for kind, v, z, Q, N, info in _variants(model, data, structure, weight, x0, float(np.max(a))):
+        state = None
+        for i in order:
+            try:
+                g, cert, _, _, _, state = _solve(v, z, info["p"], info["TG"], info["cG"], float(a[i]), n_fft=n_fft,
+                                                 tol=tol, max_iter=max_iter, state=state, Q=Q)
+            except SolverError as exc:
+                err = err or exc
+                state = None
+                continue
+            if g < gam[i]:
+                gam[i] = g
+                fr = cert.free_response if cert.free_response is not None else 0.0
+                low[i] = min(_lower_bound(v - fr, z, float(a[i]), info["cG"])[0], g)
+    if not np.all(np.isfinite(gam)):
+        raise err
     return InvalidationCurve(noise_bounds=a, gamma_min=gam, gamma_lower=low, structure=structure)
 
 
@@ -1041,7 +1055,11 @@ def frequency_bounds(model, data=None, *, omega=None, method: str = "smith-doyle
             b = Rn
         return FrequencyBounds(omega=w, bound=b, method=method, structure=structure, noise_bound=alpha,
                                details=pd.DataFrame({"omega": w, "radius_F": Rn}))
-    v, z, p, _, _, N = _problem(model, data, structure, None, x0)
+    # the last variant: with the free response when the record does not start at rest (an estimate either way)
+    *_, (kind, v, z, _, N, info) = _variants(model, data, structure, None, x0, alpha)
+    p = info["p"]
+    if kind == "estimated":
+        v = v - info["free"]
     exp0 = as_experiments(data)[0]
     dt = exp0.dt
     nyq = math.pi / dt

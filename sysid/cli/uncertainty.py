@@ -163,6 +163,20 @@ def run(args):
     if is_discrete(model) and not replays_shift and io_delay is not None and np.any(np.asarray(io_delay) != 0):
         model, info = sysid.load_model(args.model, scaled=True, with_delay=True, info=True)
     data = _scaled_data(args, model, info)
+    if not is_discrete(model) and not replays_shift and io_delay is not None and np.any(np.asarray(io_delay) != 0):
+        # a continuous model with dead times (a reduced model): sampled at the log's dt with the dead times as
+        # exact shift registers
+        import control
+
+        from .._modelio import add_io_delay
+
+        d = np.asarray(io_delay, float) / float(data.dt)
+        if not np.allclose(d, np.round(d), atol=1e-6):
+            raise ValueError(f"model file {args.model}: its dead times {np.asarray(io_delay).tolist()} s are not whole "
+                             f"multiples of the log's dt = {float(data.dt):g} s")
+        model = add_io_delay(control.sample_system(control.ss(model), float(data.dt), method="zoh"),
+                             np.round(d).astype(int))
+        _say(f"the model's dead times {np.asarray(io_delay).tolist()} s are included as shift registers")
     _check_pair(args, model, data)
     omega = _grid(args, model, data)
     segs = data.split_segments()
