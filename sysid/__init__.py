@@ -57,6 +57,7 @@ from ._invalidation import (ConsistencyCertificate, FrequencyBounds, Invalidatio
                             invalidation_curve)
 from ._weights import (WEIGHT_FORMAT, WeightFit, check_weight, combine_uncertainty, fill_uninformed, fit_weight,
                        load_weight, load_weight_samples, plot_weight, save_weight, weight_response)
+from ._uncertainty import UncertaintyWeight, uncertainty_weight, weight_grid
 from . import paper
 from . import datasets
 
@@ -86,7 +87,7 @@ __all__ = [
     "InvalidationCurve",
     "ConsistencyCertificate", "InvalidationWitness", "FrequencyBounds", "delay_bound", "delay_weight",
     "delay_cover", "DelayCover", "combine_uncertainty", "fit_weight", "WeightFit", "save_weight", "load_weight",
-    "load_weight_samples", "fill_uninformed",
+    "load_weight_samples", "fill_uninformed", "uncertainty_weight", "UncertaintyWeight", "weight_grid",
     "weight_response", "plot_weight", "check_weight", "WEIGHT_FORMAT",
     # the paper
     "paper",

@@ -789,6 +789,7 @@ def invalidate(model, data, *, structure: str = "output-multiplicative", weight=
         try:
             runs.append((kind, v, z, Q) + _solve(v, z, info["p"], info["TG"], info["cG"], alpha, n_fft=n_fft,
                                                  tol=tol, max_iter=max_iter, Q=Q))
+            break                   # the first variant with a certificate
         except SolverError as exc:
             err = err or exc
     rest = info["rest"]
@@ -816,7 +817,6 @@ def _variants(model, data, structure, weight, x0, alpha):
     info.update(p=p, TG=TG, cG=cG)
     rest = initial_state_fit(info["G"], info["u"], info["y"], x0)[2]
     info["rest"] = rest
-    yield "zero", v, z, None, N, info
     if rest["x0"] == "estimated":
         zk = z
         Q = _free_basis(info["G"], N)
@@ -826,6 +826,8 @@ def _variants(model, data, structure, weight, x0, alpha):
         else:                        # Delta does not act on the free response: least squares on v is unbiased
             info["free"] = (Q @ (Q.T @ v.ravel())).reshape(v.shape)
         yield "estimated", v, zk, Q, N, info
+    # at rest: the only variant for a record at rest, the fall-back otherwise (one admissible initial state)
+    yield "zero", v, z, None, N, info
 
 
 def _conv(h: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -898,8 +900,8 @@ def _free_basis(G, N: int) -> np.ndarray:
 
 def _x0_notes(x0, info, kind) -> list[str]:
     if kind == "zero" and info["x0"] == "estimated":
-        return ["the record was tested as not starting at rest, but admitting the model's free response did not "
-                "lower gamma_min: the at-rest value is reported"]
+        return ["the record was tested as not starting at rest, but with the model's free response admitted no "
+                "certificate was found: the at-rest value is reported"]
     if kind == "estimated":
         why = (f"the record does not start at rest (the initial-state response explains {info['statistic']:.3g} "
                f"residual variances, above the 99 % level {info['threshold']:.3g}); " if x0 == "auto" else "")
@@ -934,7 +936,7 @@ def invalidation_curve(model, data, noise_bounds, *, structure: str = "output-mu
                 err = err or exc
                 state = None
                 continue
-            if g < gam[i]:
+            if not np.isfinite(gam[i]):        # the first variant with a certificate at this bound
                 gam[i] = g
                 fr = cert.free_response if cert.free_response is not None else 0.0
                 low[i] = min(_lower_bound(v - fr, z, float(a[i]), info["cG"])[0], g)
@@ -1055,8 +1057,8 @@ def frequency_bounds(model, data=None, *, omega=None, method: str = "smith-doyle
             b = Rn
         return FrequencyBounds(omega=w, bound=b, method=method, structure=structure, noise_bound=alpha,
                                details=pd.DataFrame({"omega": w, "radius_F": Rn}))
-    # the last variant: with the free response when the record does not start at rest (an estimate either way)
-    *_, (kind, v, z, _, N, info) = _variants(model, data, structure, None, x0, alpha)
+    # the first variant: with the free response when the record does not start at rest (an estimate either way)
+    kind, v, z, _, N, info = next(_variants(model, data, structure, None, x0, alpha))
     p = info["p"]
     if kind == "estimated":
         v = v - info["free"]

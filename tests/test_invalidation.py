@@ -213,7 +213,8 @@ def test_cli_uncertainty_end_to_end(tmp_path, capsys):
     sysid.write_csv(tmp_path / "d.csv", data)
     out = tmp_path / "w.json"
     rc = main(["uncertainty", str(tmp_path / "m.json"), str(tmp_path / "d.csv"), "--time", "time",
-               "--delay-max", "170", "--noise-bound", str(alpha), "--order", "2", "-o", str(out),
+               "--delay-max", "170", "--noise-bound", str(alpha), "--method", "constant", "--order", "2",
+               "-o", str(out),
                "--mat", str(tmp_path / "w.mat"), "--plot", str(tmp_path / "w.png")])
     assert rc == 0
     doc = json.loads(out.read_text())
@@ -320,7 +321,7 @@ def test_cli_uncertainty_replays_the_models_preprocessing(tmp_path):
     sysid.write_csv(tmp_path / "d.csv", raw)
     out = tmp_path / "w.json"
     assert main(["uncertainty", str(tmp_path / "m.json"), str(tmp_path / "d.csv"), "--time", "time",
-                 "--noise-bound", "0.25", "--order", "1", "-o", str(out)]) == 0
+                 "--noise-bound", "0.25", "--method", "constant", "--order", "1", "-o", str(out)]) == 0
     lm = np.asarray(json.loads(out.read_text())["bounds"]["l_m"])
     # once preprocessed like the estimation data, the drift is gone: the data are the model's output plus noise
     assert lm.max() < 0.05

@@ -12,9 +12,10 @@ Steps (the paper's section 4.4; ``docs/method.md`` §10-11):
 2. the invalidation part ``l_m(omega)`` on the record (at most ``--max-samples`` leading samples; the noise
    bound estimated from the first differences of the model's residual unless ``--noise-bound``/``--noise-rel``
    give it, :func:`sysid.estimate_noise_bound`; the model's initial state estimated when the record does not start
-   at rest, ``--x0``): ``--method constant`` (default) is the certified ``gamma_min`` of
-   :func:`sysid.invalidate` at every frequency; ``bands`` the band-wise invalidation and ``smith-doyle`` the
-   frequency-domain estimate of :func:`sysid.frequency_bounds`;
+   at rest, ``--x0``), by :func:`sysid.uncertainty_weight`: ``--method shaped`` (default) is the data bound's
+   envelope with its shape scaled by the certified ``gamma_min`` of :func:`sysid.invalidate` for that shape;
+   ``constant`` the certified ``gamma_min`` at every frequency; ``bands`` the band-wise invalidation and
+   ``smith-doyle`` the frequency-domain estimate of :func:`sysid.frequency_bounds`;
 3. the delay part ``l_theta(omega) = 2 sin(omega theta_max / 2)`` (:func:`sysid.delay_bound`);
 4. ``l_Delta`` = :func:`sysid.combine_uncertainty` (``--rule product``, the exact worst case, by default);
 5. a stable minimum-phase cover :func:`sysid.fit_weight` of order ``--order``, written with
@@ -45,20 +46,22 @@ def register(sub) -> None:
     p.add_argument("--x0", choices=["auto", "estimate", "zero"], default="auto",
                    help="initial state of the model on the record: estimated when the record does not start at "
                         "rest (auto, default), always estimated, or at rest")
-    p.add_argument("--method", choices=["constant", "bands", "smith-doyle"], default="constant",
-                   help="invalidation part: certified constant gamma_min (default), band-wise, or Smith-Doyle")
+    p.add_argument("--method", choices=["shaped", "constant", "bands", "smith-doyle"], default="shaped",
+                   help="invalidation part: the data bound's shape scaled by its certified gamma_min (default), "
+                        "a certified constant gamma_min, band-wise, or Smith-Doyle (sysid.uncertainty_weight)")
     p.add_argument("--rule", choices=["sum", "product"], default="product",
                    help="superposition l_m + l_theta (sum) or (1+l_m)(1+l_theta)-1 (product, default)")
     p.add_argument("--order", type=int, default=3, help="order of the fitted weight (default 3)")
     p.add_argument("--omega-min", type=float, default=None,
                    help="lowest frequency [rad/s] (default: a tenth of the lower of 2 pi / record length and the "
-                        "model's slowest pole)")
+                        "model's slowest pole; sysid.weight_grid)")
     p.add_argument("--omega-max", type=float, default=None,
                    help="highest frequency [rad/s] (default: the Nyquist frequency pi / dt)")
     p.add_argument("--n-omega", type=int, default=200, help="log-spaced frequencies (default 200)")
     p.add_argument("--max-samples", type=int, default=2000,
                    help="the time-domain invalidation uses at most this many leading samples (its cost grows with "
                         "the square of the record length; default 2000)")
+    p.add_argument("--tol", type=float, default=1e-3, help="relative tolerance of the invalidation solver (default 1e-3)")
     p.add_argument("--max-iter", type=int, default=20000, help="iteration limit of the invalidation solver")
     add_output_args(p, help="weight file (.json)")
     p.add_argument("--mat", help="also write MATLAB .mat (num, den, Ts and A, B, C, D, with the metadata; "
@@ -100,28 +103,6 @@ def _scaled_data(args, model, info):
     return data.replace(y=ys, u=us, step={"step": "uncertainty_cli_scaling", "output_scale": L.tolist(),
                                           "input_scale": R.tolist(), "y_offset": yoff.tolist(),
                                           "u_offset": uoff.tolist()})
-
-
-def _grid(args, model, data):
-    """Frequencies of the weight: from the record (length, dt) and the model's slowest pole unless given."""
-    import math
-
-    from .._lti import is_discrete
-
-    dt = float(data.dt)
-    T = data.n_samples * dt
-    w_lo = 2 * math.pi / T
-    p = np.asarray(model.poles(), complex)
-    if p.size:
-        rates = np.abs(np.log(np.maximum(np.abs(p), 1e-300)) / dt) if is_discrete(model) else np.abs(p)
-        rates = rates[rates > 0]
-        if rates.size:
-            w_lo = min(w_lo, float(rates.min()))
-    lo = args.omega_min if args.omega_min is not None else 0.1 * w_lo
-    hi = args.omega_max if args.omega_max is not None else math.pi / dt
-    if not (0 < lo < hi):
-        raise ValueError(f"need 0 < --omega-min < --omega-max, got {lo:g} and {hi:g}")
-    return np.logspace(np.log10(lo), np.log10(hi), args.n_omega)
 
 
 def _check_pair(args, model, data):
@@ -178,80 +159,38 @@ def run(args):
                              np.round(d).astype(int))
         _say(f"the model's dead times {np.asarray(io_delay).tolist()} s are included as shift registers")
     _check_pair(args, model, data)
-    omega = _grid(args, model, data)
-    segs = data.split_segments()
-    if len(segs) > 1:
-        data = max(segs, key=lambda d: d.n_samples)
-        _say(f"the log has {len(segs)} segments: the longest ({data.n_samples} samples) is used")
-    inv_data = data if data.n_samples <= args.max_samples else data[:args.max_samples]
-    if inv_data is not data:
-        _say(f"invalidation on the first {inv_data.n_samples} of {data.n_samples} samples (--max-samples)")
+    omega = None
+    if args.omega_min is not None or args.omega_max is not None or args.n_omega != 200:
+        omega = sysid.weight_grid(model, data, args.n_omega, args.omega_min, args.omega_max)
     if args.noise_bound is not None:
         alpha, how = args.noise_bound, "given"
     elif args.noise_rel is not None:
-        alpha, how = args.noise_rel * float(np.linalg.norm(inv_data.y)), f"{args.noise_rel:g} x ||y||_2"
+        n_inv = min(data.n_samples, args.max_samples)
+        alpha, how = args.noise_rel * float(np.linalg.norm(data.y[:n_inv])), f"{args.noise_rel:g} x ||y||_2"
     else:
-        alpha = sysid.estimate_noise_bound(model, inv_data, x0=args.x0)
-        how = "estimated from the first differences of the model's residual"
-    _say(f"noise bound ||d||_2 <= {alpha:.4g} ({how}); {args.method} invalidation of {inv_data.n_samples} samples, "
-         f"{data.n_outputs}x{data.n_inputs} ...")
-    if args.method == "constant":
-        res = sysid.invalidate(model, inv_data, noise_bound=alpha, x0=args.x0, max_iter=args.max_iter)
-        _say(res.summary())
-        l_m = np.full(omega.size, res.gamma_min)
-    else:
-        fb = sysid.frequency_bounds(model, inv_data, omega=omega, method=args.method, noise_bound=alpha,
-                                    x0=args.x0, max_iter=args.max_iter)
-        _say(fb.summary())
-        n_uninformed = int(np.sum(np.isnan(fb.bound)))
-        # outside the record's frequencies: hold the nearest informed value (raises if none is informed)
-        l_m = sysid.fill_uninformed(omega, fb.bound)
-        if n_uninformed:
-            _say(f"note: {n_uninformed} frequencies outside the record's band hold the nearest bound")
-    parts = {"l_m": l_m}
-    if args.delay_max is not None:
-        l_th = sysid.delay_bound(omega, args.delay_max)
-        parts["l_theta"] = l_th
-        l_d = sysid.combine_uncertainty(l_m, l_th, rule=args.rule)
-    else:
-        l_d = l_m.copy()
-    parts["l_Delta"] = l_d
-    _say(f"fitting a stable minimum-phase weight of order {args.order} on {omega.size} frequencies ...")
-    # where the noise explains the whole residual the bound is 0; the cover is fitted to at least 1e-3 of the
-    # bound's peak (a larger bound is still covered), so the fit is not asked for an infinite dynamic range
-    floor = 1e-3 * float(np.max(l_d)) if np.max(l_d) > 0 else 1e-12
-    if np.any(l_d < floor):
-        _say(f"note: {int(np.sum(l_d < floor))} frequencies below 1e-3 of the peak bound are raised to {floor:.3g} "
-             "for the fit")
-    fit = sysid.fit_weight(omega, np.maximum(l_d, floor), args.order)
-    _say(fit.summary())
+        alpha, how = "estimate", "estimated from the first differences of the model's residual"
+    res = sysid.uncertainty_weight(model, data, delay_max=args.delay_max, method=args.method, noise_bound=alpha,
+                                   x0=args.x0, rule=args.rule, order=args.order, omega=omega,
+                                   max_samples=args.max_samples, tol=args.tol, max_iter=args.max_iter,
+                                   progress=_say)
+    _say(res.summary())
     provenance = {"command": "sysid uncertainty", "model_file": str(args.model), "data_file": str(args.data),
-                  "method": args.method, "noise_bound": float(alpha), "noise_bound_source": how,
-                  "x0": args.x0, "n_samples_invalidated": int(inv_data.n_samples),
-                  "gamma_min": float(res.gamma_min) if args.method == "constant" else None,
-                  "gamma_lower": float(res.gamma_lower) if args.method == "constant" else None,
-                  "delay_max_s": args.delay_max, "rule": args.rule, "order": args.order,
-                  "overbound": float(fit.overbound)}
+                  **res.provenance(), "noise_bound_source": how, "x0_option": args.x0}
     meta = dict(structure="output-multiplicative", channels=list(model.output_labels), loop="scaled",
                 output_scale=info["output_scale"], input_scale=info["input_scale"], provenance=provenance)
-    sysid.save_weight(args.output, fit.weight, omega=omega, bounds=parts, force=args.force, **meta)
+    sysid.save_weight(args.output, res.weight, omega=res.omega, bounds=res.parts, force=args.force, **meta)
     _say(f"wrote {args.output}")
     if args.mat:
-        sysid.save_weight(args.mat, fit.weight, omega=omega, force=args.force, **meta)
+        sysid.save_weight(args.mat, res.weight, omega=res.omega, force=args.force, **meta)
         _say(f"wrote {args.mat}")
     if args.csv:
-        sysid.save_weight(args.csv, fit.weight, omega=omega, force=args.force, **meta)
+        sysid.save_weight(args.csv, res.weight, omega=res.omega, force=args.force, **meta)
         _say(f"wrote {args.csv}")
     if args.plot:
         import matplotlib
 
         matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        fig, ax = plt.subplots(figsize=(7, 4.5))
-        sysid.plot_weight(fit.weight, omega, bounds=parts, ax=ax,
-                          title=f"l_Delta: invalidation ({args.method}) + delay {args.delay_max or 0:g} s, "
-                                f"{args.rule}")
-        save_figure(fig, args.plot, force=args.force)
-        print(f"wrote {args.plot}")
+        ax = res.plot()
+        save_figure(ax.figure, args.plot, force=args.force)
+        _say(f"wrote {args.plot}")
     return 0
