@@ -85,6 +85,9 @@ _STRUCTURES = ("output-multiplicative", "additive", "input-multiplicative")
 
 # --------------------------------------------------------------------------------------------------- helpers
 def _discretise(model, dt: float, name: str = "model"):
+    if not isinstance(model, (control.StateSpace, control.TransferFunction)) and \
+            isinstance(getattr(model, "model", None), (control.StateSpace, control.TransferFunction)):
+        model = model.model                  # an estimation or reduction result: its model
     if not isinstance(model, (control.StateSpace, control.TransferFunction)):
         raise TypeError(f"{name} must be a python-control StateSpace or TransferFunction, got "
                         f"{type(model).__name__}")

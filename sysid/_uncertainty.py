@@ -187,8 +187,9 @@ def uncertainty_weight(model, data, *, delay_max: float | None = None, method: s
 
     Parameters
     ----------
-    model : LTI
-        Nominal model in the units of *data* (sampled at its ``dt`` or continuous).
+    model : LTI or estimation result
+        Nominal model in the units of *data* (sampled at its ``dt`` or continuous; a result contributes its
+        ``.model``).
     data : IOData
         The record (its longest segment is used); the time-domain invalidation uses at most *max_samples* leading
         samples (its cost grows with the square of the length).
@@ -227,6 +228,10 @@ def uncertainty_weight(model, data, *, delay_max: float | None = None, method: s
 
     check_choice("method", method, _METHODS)
     check_choice("rule", rule, ("product", "sum"))
+    import control
+
+    if not isinstance(model, control.LTI) and isinstance(getattr(model, "model", None), control.LTI):
+        model = model.model                  # an estimation or reduction result: its model
     order = check_int("order", order, minimum=0)
     max_samples = check_int("max_samples", max_samples, minimum=50)
     say = progress or (lambda text: None)

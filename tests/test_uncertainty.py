@@ -63,3 +63,13 @@ def test_bad_arguments(kw, match):
     G, d, _ = _allpass_case(100)
     with pytest.raises(ValueError, match=match):
         sysid.uncertainty_weight(G, d, method=kw.pop("method", "constant"), **kw)
+
+
+def test_estimation_results_are_accepted():
+    d = sysid.remove_means(sysid.datasets.load("gas-furnace"))
+    res = sysid.estimate_obf(d, n_poles=2, delays=3)
+    a = sysid.uncertainty_weight(res, d, method="constant")
+    b = sysid.uncertainty_weight(res.model, d, method="constant")
+    assert a.gamma_min == pytest.approx(b.gamma_min)
+    assert sysid.invalidate(res, d, tol=1e-3).gamma_min == pytest.approx(
+        sysid.invalidate(res.model, d, tol=1e-3).gamma_min)
