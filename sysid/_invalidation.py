@@ -525,6 +525,8 @@ def _problem(model, data, structure, weight, with_info=False):
                          " count separately); pass one segment, e.g. data.split_segments()[0]")
     d = exps[0]
     structure = check_choice("structure", structure, _STRUCTURES)
+    if not isinstance(model, control.LTI) and isinstance(getattr(model, "model", None), control.LTI):
+        model = model.model                  # an estimation or reduction result: its model
     G = _discretise(model, d.dt)
     if G.ninputs != d.n_inputs or G.noutputs != d.n_outputs:
         raise ValueError(f"model has {G.ninputs} inputs and {G.noutputs} outputs, but the data have "
