@@ -264,6 +264,8 @@ def run_qparam(args) -> int:
     grids = _grids(args, plant_grids, basis=True)
     for n in notes:
         print(f"note: {n}")
+    print(f"designing K0 for the {G.noutputs}x{G.ninputs} plant {args.model} (a convex programme; this can take a "
+          "while) ...", flush=True)
     res = design.qparam_design(
         G, weight=W, scaling=scaling, u_max=args.u_max, coupling_weight=args.coupling_weight,
         margin=args.margin, method=args.method, solver=args.solver, integral_action=args.integral_action,
@@ -313,6 +315,7 @@ def run_pi(args) -> int:
     refine = {"auto": "auto", "yes": True, "no": False}[args.refine]
     for n in notes:
         print(f"note: {n}")
+    print(f"reducing K0 to a PI controller for the {G.noutputs}x{G.ninputs} plant {args.model} ...", flush=True)
     res = design.reduce_pi(G, K0, weight=W, scaling=scaling, weights=args.weights,
                            stability=args.stability, refine=refine, u_max=args.u_max,
                            coupling_weight=args.coupling_weight, margin=args.margin, reference=ref,
