@@ -383,6 +383,7 @@ class QParamResult:
             "grids": None if self.grids is None else self.grids.as_dict(),
             "plant_dt": self.dt,
             "check_notes": list(self.check.notes),
+            "solver_notes": self.solver_notes,
         }
 
     def summary(self) -> str:
@@ -404,7 +405,19 @@ class QParamResult:
         ] + ([] if self.dt is None else [f"  sampled plant (dt = {self.dt:g} s): designed on its continuous-time "
                                          f"equivalent (inverse zero-order hold)"])
           + ([] if self.grids is None else [f"  {self.grids.describe()}"])
+          + [f"  note: {n}" for n in self.solver_notes]
           + [f"  note: {n}" for n in self.check.notes])
+
+    @property
+    def solver_notes(self) -> list:
+        """Numerical trouble of the solver that a later formulation recovered from (never silent)."""
+        failed = [h for h in self.history if "formulation" in h]
+        if not failed:
+            return []
+        forms = sorted({h["formulation"] for h in failed})
+        return [f"{len(failed)} of {self.n_solves} solves failed numerically with {self.solver} in the "
+                f"{'/'.join(forms)} formulation and were re-solved with the second-order-cone objective "
+                f"(history has the solver status)"]
 
     def to_dataframe(self) -> pd.DataFrame:
         """Design-grid step responses, one row per sample."""
@@ -418,6 +431,35 @@ class QParamResult:
             curves.append((c.t, c.y, c.u, c.name))
         kw.setdefault("units", loop_units(self.units))
         return plot_steps(curves, ax=ax, **kw)
+
+
+def _violation_peaks(ratio, badw, flat_rtol=1e-6):
+    """Indices of the local maxima of *ratio* among the violating indices *badw*, one per flat stretch.
+
+    A local maximum is ``ratio[m] >= both neighbours``.  Where the ratio is flat to *flat_rtol* over a stretch of
+    the grid (e.g. ``sigma_max(T)|l|`` far above the plant's band of a biproper plant, where ``T -> D Q(inf)`` is
+    constant), round-off makes nearly every point of the stretch such a "maximum"; these give identical
+    constraints, and a hundred copies of one ``sigma_max`` cone make the interior-point KKT system singular
+    (CLARABEL ``NumericalError`` on a reduced 3x3 evaporator model).  So consecutive maxima joined by a stretch
+    flat to *flat_rtol* count once (the largest; the first of equal ones).  Distinct peaks, separated by a dip
+    larger than *flat_rtol*, are all kept, as before.
+    """
+    ratio = np.asarray(ratio, dtype=float)
+    n = ratio.size
+    loc = [int(m) for m in badw if (m == 0 or ratio[m] >= ratio[m - 1]) and
+           (m == n - 1 or ratio[m] >= ratio[m + 1])]
+    out = []
+    for m in loc:
+        if out:
+            prev = out[-1]
+            seg = ratio[prev:m + 1]
+            top = max(ratio[prev], ratio[m])
+            if np.min(seg) >= top * (1.0 - flat_rtol):
+                if ratio[m] > ratio[prev]:
+                    out[-1] = m
+                continue
+        out.append(m)
+    return out
 
 
 def _solve(problem, solver, solver_opts):
@@ -770,9 +812,8 @@ def qparam_design(plant, *, weight=None, basis=None, time_grid=None, freq_grid=N
                 ratio = sigma_max(Td) * W(dense) / (1.0 - margin)
             badw = np.flatnonzero(ratio > 1 + 1e-3)
             if badw.size:
-                # add the local maxima of the violation
-                loc = [m for m in badw if (m == 0 or ratio[m] >= ratio[m - 1]) and
-                       (m == dense.size - 1 or ratio[m] >= ratio[m + 1])]
+                # add the local maxima of the violation (one per numerically flat stretch, see _violation_peaks)
+                loc = _violation_peaks(ratio, badw)
                 new_w = np.setdiff1d(dense[loc], omega_set)
                 if new_w.size:
                     omega_set = np.sort(np.concatenate([omega_set, new_w]))

@@ -532,3 +532,31 @@ def test_qparam_robust_stability_holds_down_to_zero_frequency(preset):
     k0 = design.qparam_design(G, weight=W, basis={"nb": 8}, preset=preset)
     wide = design.check(G, k0.controller, W, omega=np.logspace(-14, 4, 3000), time_grid=k0.t)
     assert wide.rs_index < 1 and k0.rs_index == pytest.approx(wide.rs_index, rel=1e-3)
+
+
+def test_violation_peaks_count_a_flat_stretch_once():
+    from design._qparam import _violation_peaks
+    rng = np.random.default_rng(0)
+    # two distinct peaks, then a plateau (sigma(T)|l| of a biproper plant far above its band) with round-off noise
+    ratio = np.concatenate([[0.5, 1.2, 0.9, 1.1, 0.8], 3.0 * (1 + 1e-13 * rng.standard_normal(200))])
+    bad = np.flatnonzero(ratio > 1 + 1e-3)
+    pk = _violation_peaks(ratio, bad)
+    assert pk[:2] == [1, 3] and len(pk) == 3 and pk[2] >= 5
+    # peaks separated by a real dip are all kept
+    assert _violation_peaks(np.array([1.5, 1.4, 1.5, 1.4, 1.5]), np.arange(5)) == [0, 2, 4]
+
+
+def test_qparam_biproper_mimo_with_a_weight_large_at_high_frequency():
+    # D != 0 (a reduced model with feedthrough) and |l| -> 20: sigma(T)|l| -> sigma(D Q(inf))|l(inf)| is flat far
+    # above the band; the design once added ~160 copies of that frequency (round-off "local maxima" of a plateau),
+    # which made CLARABEL fail with NumericalError (hard failure on a reduced 3x3 evaporator model)
+    G = control.ss(control.tf([[[0.1, 1.0], [0.05, 0.4]], [[-0.02, -0.3], [0.2, 0.8]]],
+                              [[[10.0, 1.0], [4.0, 1.0]], [[6.0, 1.0], [12.0, 1.0]]]))
+    W = control.tf([2.0, 0.1], [0.1, 1.0])
+    g = design.design_grids(G, W).replace(n_t=241, nb=8)
+    k0 = design.qparam_design(G, weight=W, preset=g)
+    assert k0.status == "optimal" and k0.stable and k0.rs_index < 1
+    assert k0.freq_grid.size <= g.omega[2] + 10                   # not one constraint per plateau point
+    assert not k0.solver_notes and not any("formulation" in h for h in k0.history)
+    wide = design.check(G, k0.controller, W, omega=np.logspace(-5, 9, 3000), time_grid=k0.t)
+    assert wide.rs_index < 1
