@@ -415,9 +415,10 @@ class QParamResult:
         if not failed:
             return []
         forms = sorted({h["formulation"] for h in failed})
-        return [f"{len(failed)} of {self.n_solves} solves failed numerically with {self.solver} in the "
-                f"{'/'.join(forms)} formulation and were re-solved with the second-order-cone objective "
-                f"(history has the solver status)"]
+        n_failed = len({h["solve"] for h in failed})
+        return [f"{n_failed} of {self.n_solves} solves failed numerically with {self.solver} in the "
+                f"{' / '.join(forms)} formulation(s) and were re-solved with another formulation (second-order-"
+                f"cone objective, or without chordal decomposition); history has the solver statuses"]
 
     def to_dataframe(self) -> pd.DataFrame:
         """Design-grid step responses, one row per sample."""
@@ -460,6 +461,23 @@ def _violation_peaks(ratio, badw, flat_rtol=1e-6):
                 continue
         out.append(m)
     return out
+
+
+def _no_chordal_options(solver, solver_opts, rs_cons):
+    """*solver_opts* with CLARABEL's chordal decomposition switched off, or None where that is no other option.
+
+    ``sigma_max(E) <= 1`` reaches the solver as the PSD cone ``[[I, E], [E^T, I]]`` (``4 n_y`` square), whose
+    identity blocks are structurally sparse, so Clarabel splits every cone into two overlapping cliques (78 cones
+    -> 156 plus coupling variables on the reduced 3x3 evaporator model).  With the many directions the ISE does
+    not see (up to 93 of 144 eigenvalues of the Hessian below 1e-6 of the largest: near-identical basis functions
+    on a time grid that does not resolve them, weak plant directions) the decomposed KKT system failed at the
+    first iteration (``NumericalError`` at step 0) in both objective formulations, while the undecomposed cones
+    (small and dense: nothing to gain from the decomposition) solve.  None when the user set the option, for
+    another solver or without sigma_max cones.
+    """
+    if solver != "CLARABEL" or not rs_cons or "chordal_decomposition_enable" in solver_opts:
+        return None
+    return {**solver_opts, "chordal_decomposition_enable": False}
 
 
 def _solve(problem, solver, solver_opts):
@@ -666,6 +684,7 @@ def qparam_design(plant, *, weight=None, basis=None, time_grid=None, freq_grid=N
         return Tr
 
     rs_cons = []
+    sticky = {"no_chordal": False}           # the formulation without chordal decomposition was needed
     cuts = []                                # (row vector, bound)
     n_solves = 0
     solve_time = 0.0
@@ -709,11 +728,20 @@ def qparam_design(plant, *, weight=None, basis=None, time_grid=None, freq_grid=N
             cons.append(Cm @ z <= cb)
         t0 = time.perf_counter()
         # formulations tried in turn when the interior-point solver hits a numerical error (cond(H) up to
-        # 1/ridge^2): the quadratic form, then the second-order-cone epigraph of the same objective
-        for form, obj in (("quad_form", objective), ("soc", objective_soc)):
+        # 1/ridge^2): the quadratic form, then the second-order-cone epigraph of the same objective, then (CLARABEL
+        # with MIMO sigma_max cones) the quadratic form without Clarabel's chordal decomposition (see
+        # _no_chordal_options); once that was needed it is tried first in the later solves of this design
+        forms = [("quad_form", objective, solver_opts), ("soc", objective_soc, solver_opts)]
+        nc_opts = _no_chordal_options(solver, solver_opts, rs_cons) if W is not None and ny > 1 else None
+        if nc_opts is not None:
+            nc = ("quad_form without chordal decomposition", objective, nc_opts)
+            forms = [nc] + forms if sticky["no_chordal"] else forms + [nc]
+        for form, obj, opts in forms:
             prob = cp.Problem(cp.Minimize(obj), cons)
-            st = _solve(prob, solver, solver_opts)
+            st = _solve(prob, solver, opts)
             if not st.startswith("solver_error"):
+                if opts is nc_opts:
+                    sticky["no_chordal"] = True
                 break
             history.append({"solve": n_solves, "formulation": form, "status": st})
         solve_time += time.perf_counter() - t0

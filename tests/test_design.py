@@ -560,3 +560,35 @@ def test_qparam_biproper_mimo_with_a_weight_large_at_high_frequency():
     assert not k0.solver_notes and not any("formulation" in h for h in k0.history)
     wide = design.check(G, k0.controller, W, omega=np.logspace(-5, 9, 3000), time_grid=k0.t)
     assert wide.rs_index < 1
+
+
+def test_qparam_clarabel_failure_rescued_without_chordal_decomposition_and_never_silent(monkeypatch):
+    # the reduced 3x3 evaporator model (1500 samples) failed in both objective formulations at CLARABEL's first
+    # iteration with the sigma_max cones chordally decomposed; undecomposed they solve.  Emulated here: a solver
+    # that fails whenever the decomposition is on.
+    import design._qparam as qp
+    from sysid._errors import SolverError
+
+    G = control.ss(control.tf([[[0.1, 1.0], [0.05, 0.4]], [[-0.02, -0.3], [0.2, 0.8]]],
+                              [[[10.0, 1.0], [4.0, 1.0]], [[6.0, 1.0], [12.0, 1.0]]]))
+    W = control.tf([2.0, 0.1], [0.1, 1.0])
+    g = design.design_grids(G, W).replace(n_t=241, nb=8)
+    real_solve = qp._solve
+    calls = []
+
+    def flaky(problem, solver, opts):
+        calls.append(dict(opts))
+        if opts.get("chordal_decomposition_enable", True):
+            return "solver_error: injected NumericalError"
+        return real_solve(problem, solver, opts)
+
+    monkeypatch.setattr(qp, "_solve", flaky)
+    k0 = design.qparam_design(G, weight=W, preset=g)
+    assert k0.status.startswith("optimal") and k0.stable and k0.rs_index < 1
+    assert k0.solver_notes and "chordal" in k0.solver_notes[0]          # reported, not silent
+    # after the first rescue the undecomposed formulation is tried first
+    assert calls[:3] == [{}, {}, {"chordal_decomposition_enable": False}]
+    assert all(c == {"chordal_decomposition_enable": False} for c in calls[3:])
+    # an option the user set is respected, and a failure of every formulation raises
+    with pytest.raises(SolverError, match="solver_error"):
+        design.qparam_design(G, weight=W, preset=g, solver_options={"chordal_decomposition_enable": True})
