@@ -1,6 +1,7 @@
 """The whole chain from the shell on a shipped real record that is not the column, with every default: fit ->
 order -> validate -> reduce -> uncertainty -> design qparam -> design pi (the gas furnace, SISO, dt 9 s, 3-sample
-dead time); and the same chain on a shipped MIMO record (the evaporator, 3x3, its first 1500 samples)."""
+dead time); and the same chain on a shipped MIMO record (the evaporator, 3x3, its first 1500 samples; the PI
+without its closed-loop refinement)."""
 import json
 
 import control
@@ -20,7 +21,7 @@ def _csv(tmp_path, name, n=None):
     return path, d
 
 
-def _chain(tmp_path, name, n=None):
+def _chain(tmp_path, name, n=None, pi_options=()):
     csv, d = _csv(tmp_path, name, n)
     io = ["--time", "time"]
     t = lambda f: str(tmp_path / f)                                        # noqa: E731
@@ -36,7 +37,7 @@ def _chain(tmp_path, name, n=None):
                  "--mat", t("weight.mat"), "--csv", t("weight.csv")]) == 0
     assert main(["design", "qparam", t("reduced.json"), "--weight", t("weight.json"), "-o", t("k0.json")]) == 0
     assert main(["design", "pi", t("reduced.json"), "--k0", t("k0.json"), "--weight", t("weight.json"),
-                 "-o", t("pi.json")]) == 0
+                 "-o", t("pi.json"), *pi_options]) == 0
     return {k: json.loads((tmp_path / f"{k}.json").read_text())
             for k in ("validate", "validate_reduced", "weight", "pi")}
 
@@ -65,7 +66,9 @@ def test_siso_chain_on_the_gas_furnace_with_defaults(tmp_path):
 
 @pytest.mark.slow
 def test_mimo_chain_on_the_evaporator_runs(tmp_path):
-    out = _chain(tmp_path, "evaporator", n=1500)
+    # the PI's closed-loop refinement of a 3x3 loop takes minutes (about 4 on this record); the fitted PI is enough
+    # to show the chain runs
+    out = _chain(tmp_path, "evaporator", n=1500, pi_options=("--refine", "no"))
     assert len(out["validate"]["fit_percent"]) == 3
     assert out["weight"]["channels"] == ["dry_matter", "outflow", "outflow_temperature"]
     assert "check" in out["pi"]["meta"]["design"]
