@@ -424,6 +424,9 @@ def check(plant, controller, weight=None, *, scaling=None, time_grid=None, omega
     >>> r.stable, round(r.rs_index, 2)
     (True, 0.68)
     """
+    from ._lti import unwrap_result
+
+    plant = unwrap_result("plant", plant)
     G, dt = check_plant("plant", plant)
     K = check_continuous_model("controller", controller)
     if K.ninputs != G.noutputs or K.noutputs != G.ninputs:

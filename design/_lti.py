@@ -40,6 +40,22 @@ def check_continuous_model(name: str, sys, *, square: bool = False) -> control.S
     return ss
 
 
+def unwrap_result(name: str, sys):
+    """An estimation or reduction result (an object with a python-control ``.model``) as its model; refused when
+    it carries dead times outside that model (a reduction result's ``io_delay``), which a design must not drop
+    silently.  Anything else is returned as given."""
+    if isinstance(sys, (control.StateSpace, control.TransferFunction)) or \
+            not isinstance(getattr(sys, "model", None), (control.StateSpace, control.TransferFunction)):
+        return sys
+    delay = getattr(sys, "io_delay", None)
+    delay = np.asarray(0.0 if delay is None else delay, float)
+    if np.any(delay != 0):
+        raise ValueError(f"{name}: the reduction result carries dead times {delay.tolist()} s outside its model; "
+                         f"pass a model that holds them (e.g. each element multiplied by a control.pade "
+                         f"approximation, as 'sysid design' does), or {name}.model to design without them")
+    return sys.model
+
+
 def check_plant(name: str, sys, *, square: bool = False):
     """The plant as a continuous-time float ``StateSpace`` and its sample time: ``(G, dt)``.
 
@@ -48,8 +64,10 @@ def check_plant(name: str, sys, *, square: bool = False):
     checks work on; ``dt`` is returned so that the frequency grids stop at ``pi / dt``.  A sampled model without
     such an equivalent (poles at ``z = 0``, e.g. dead-time samples, or on the negative real axis) is refused.
     """
+    sys = unwrap_result(name, sys)
     if not isinstance(sys, (control.StateSpace, control.TransferFunction)):
-        raise TypeError(f"{name} must be a python-control StateSpace or TransferFunction, got {describe(sys)}")
+        raise TypeError(f"{name} must be a python-control StateSpace or TransferFunction (or an estimation result), "
+                        f"got {describe(sys)}")
     if not is_discrete(sys):
         return check_continuous_model(name, sys, square=square), None
     if sys.dt is True:

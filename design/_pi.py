@@ -323,6 +323,9 @@ def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scali
     Paper section 3, eqs. (13)-(16); Engell (1988); Enns (1984); Zhou, Doyle & Glover (1996) ch. 19;
     ``docs/method.md`` §13.
     """
+    from ._lti import unwrap_result
+
+    plant = unwrap_result("plant", plant)
     import cvxpy as cp
 
     t_start = time.perf_counter()

@@ -569,6 +569,9 @@ def qparam_design(plant, *, weight=None, basis=None, time_grid=None, freq_grid=N
     Paper sections 2.2-2.4, Table 1; Zhou, Doyle & Glover (1996) §12.1; Boyd & Barratt (1991) ch. 7, 15;
     Kelley (1960) cutting planes; ``docs/method.md`` §12.
     """
+    from ._lti import unwrap_result
+
+    plant = unwrap_result("plant", plant)
     import cvxpy as cp
 
     t_start = time.perf_counter()

@@ -592,3 +592,19 @@ def test_qparam_clarabel_failure_rescued_without_chordal_decomposition_and_never
     # an option the user set is respected, and a failure of every formulation raises
     with pytest.raises(SolverError, match="solver_error"):
         design.qparam_design(G, weight=W, preset=g, solver_options={"chordal_decomposition_enable": True})
+
+
+def test_results_are_accepted_as_plants_and_their_dead_times_never_dropped():
+    import sysid
+
+    G = control.tf([2.0], [5.0, 1.0]) * control.tf([1.0], [0.1, 1.0])
+    W = control.tf([1.0, 0.1], [0.5, 1.0])
+    red = sysid.reduce_model(G, 1)
+    a = design.qparam_design(red, weight=W)
+    b = design.qparam_design(red.model, weight=W)
+    assert a.ise == pytest.approx(b.ise, rel=1e-9)
+    Gd = control.sample_system(control.ss(G), 0.5)
+    delayed = sysid.reduce_model(sysid.add_io_delay(Gd, 4), 2)          # carries a 2 s dead time
+    assert np.any(np.asarray(delayed.io_delay) > 0)
+    with pytest.raises(ValueError, match="dead times"):
+        design.qparam_design(delayed, weight=W)
