@@ -16,6 +16,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import math
+
 import numpy as np
 import control
 
@@ -109,7 +111,8 @@ class DelayCover:
 
 
 def delay_cover(theta_max, order: int = 3, omega=None, *, gain_uncertainty: float = 0.0) -> DelayCover:
-    """Measure how :func:`delay_weight` covers :func:`delay_bound` (default grid: 1e4 points, 1e-6..1 rad/s).
+    """Measure how :func:`delay_weight` covers :func:`delay_bound` (default grid: 1e4 log-spaced points with
+    ``omega theta_max`` from 1e-4 to 1e2, i.e. from far below the delay's corner to far above it).
 
     Since ``l_theta`` is non-decreasing in ``theta``, covering the bound for ``theta_max`` covers every
     ``|exp(-j omega theta) - 1|`` with ``theta <= theta_max``.  Order 1 reports its known under-bound of about
@@ -118,7 +121,8 @@ def delay_cover(theta_max, order: int = 3, omega=None, *, gain_uncertainty: floa
     from ._lti import freqresp
 
     th = check_positive("theta_max", theta_max)
-    w = np.logspace(-6, 0, 10000) if omega is None else check_finite_array("omega", omega, ndim=1)
+    w = (np.logspace(math.log10(1e-4 / th), math.log10(1e2 / th), 10000) if omega is None
+         else check_finite_array("omega", omega, ndim=1))
     if np.any(w <= 0):
         raise ValueError("omega must be > 0 rad/s")
     W = delay_weight(th, order, gain_uncertainty=gain_uncertainty)

@@ -425,14 +425,31 @@ _MAT_TEXT = ("weight_format", "name", "time_unit", "omega_unit", "structure", "f
              "provenance", "created_by")
 
 
-def _default_omega(dt: float = 0.0):
+def _default_omega(dt: float = 0.0, weight=None):
+    """400 log-spaced frequencies [rad/s]: two decades beyond the weight's slowest and fastest corner (its poles
+    and zeros; 1e-6..1 rad/s for a constant weight), at most the Nyquist frequency of a sampled weight."""
+    lo, hi = -6.0, 0.0
+    if weight is not None:
+        corners = []
+        tf = weight if isinstance(weight, control.TransferFunction) else control.tf(weight)
+        roots = [r for i in range(tf.noutputs) for j in range(tf.ninputs)
+                 for r in (np.roots(tf.den[i][j]), np.roots(tf.num[i][j]))]
+        for p in roots:
+            p = np.asarray(p, complex)
+            p = p[np.isfinite(p) & (np.abs(p) > 0)]
+            if dt > 0:
+                p = np.log(np.abs(p)) / dt
+            corners.append(np.abs(p[np.abs(p) > 0]))
+        c = np.concatenate(corners) if corners else np.zeros(0)
+        if c.size:
+            lo, hi = math.log10(c.min()) - 2.0, math.log10(c.max()) + 2.0
     if dt > 0:
         top = math.pi / dt
-        if top <= 1e-6:
-            raise ValueError(f"the sample time Ts = {dt:g} s leaves no frequency above 1e-6 rad/s below the "
-                             f"Nyquist frequency; pass omega")
-        return np.logspace(-6, min(0.0, math.log10(top)), 400)
-    return np.logspace(-6, 0, 400)
+        if top <= 10 ** lo:
+            raise ValueError(f"the sample time Ts = {dt:g} s leaves no frequency above {10 ** lo:.3g} rad/s below "
+                             "the Nyquist frequency; pass omega")
+        hi = min(hi, math.log10(top))
+    return np.logspace(lo, hi, 400)
 
 
 def _elements(tf):
@@ -644,7 +661,7 @@ def save_weight(path, weight, *, omega=None, bounds=None, force: bool = False, n
         raise TypeError(f"force must be True or False, got {describe(force)}")
     meta = _weight_meta(tf, dt, name=name, structure=structure, form=form, channels=channels, loop=loop,
                         output_scale=output_scale, input_scale=input_scale, provenance=provenance)
-    w = _default_omega(dt) if omega is None else check_finite_array("omega", omega, ndim=1)
+    w = _default_omega(dt, tf) if omega is None else check_finite_array("omega", omega, ndim=1)
     if w.size == 0 or np.any(w < 0):
         raise ValueError("omega must hold frequencies >= 0 rad/s")
     if dt > 0 and np.any(w > math.pi / dt * (1 + 1e-12)):
@@ -1124,7 +1141,7 @@ def plot_weight(weight, omega=None, *, bounds=None, ax=None, title=None):
 
     if ax is None:
         _, ax = plt.subplots()
-    w = _default_omega() if omega is None else check_finite_array("omega", omega, ndim=1)
+    w = _default_omega(weight=weight) if omega is None else check_finite_array("omega", omega, ndim=1)
     resp = freqresp(weight, w)
     lines = []
     if resp.shape[1:] != (1, 1):
