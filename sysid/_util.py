@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
+import stat
 from pathlib import Path
 from typing import Iterator
 
@@ -15,7 +15,7 @@ import numpy as np
 
 __all__ = [
     "check_positive", "check_nonnegative", "check_finite_array", "check_int", "check_choice", "check_bool",
-    "as_float_matrix", "atomic_write", "atomic_path", "describe",
+    "as_float_matrix", "atomic_write", "atomic_path", "check_output_target", "temp_name", "describe",
 ]
 
 
@@ -102,24 +102,62 @@ def as_float_matrix(name: str, value, n_rows: int | None = None) -> np.ndarray:
     return arr
 
 
+TEMP_MARKER = ".sysid-tmp-"
+
+
+def temp_name(path) -> Path:
+    """The temporary beside *path* that :func:`atomic_path` writes first: ``.<name>.sysid-tmp-<pid>``."""
+    path = Path(path)
+    return path.with_name(f".{path.name}{TEMP_MARKER}{os.getpid()}")
+
+
+def check_output_target(path, *, force: bool) -> None:
+    """Raise unless *path* can be written: its directory exists, and it is absent or (with *force*) a regular file.
+
+    A FIFO, device or directory at *path* is refused even with *force*: replacing it is never what was meant.
+    """
+    path = Path(path)
+    directory = path.parent if str(path.parent) else Path(".")
+    if not directory.is_dir():
+        raise FileNotFoundError(f"output directory {str(directory)!r} does not exist")
+    if os.path.lexists(path):
+        if path.exists() and not path.is_file():
+            raise FileExistsError(f"output {str(path)!r} exists and is not a regular file; refusing to replace it")
+        if not force:
+            raise FileExistsError(f"output {str(path)!r} exists; pass force=True (CLI: --force) to overwrite it")
+
+
 @contextlib.contextmanager
 def atomic_path(path, *, force: bool = True, suffix: str | None = None) -> Iterator[Path]:
     """Yield a temporary path beside *path*; on success rename it onto *path*, on error remove it.
 
-    Outputs are written whole or not at all.  With ``force=False`` an existing *path* raises ``FileExistsError``.
+    Outputs are written whole or not at all.  With ``force=False`` an existing *path* raises ``FileExistsError``;
+    an existing *path* that is not a regular file (FIFO, device, directory) is refused even with ``force=True``.
+    The temporary is ``.<name>.sysid-tmp-<pid>`` (plus *suffix*, by default that of *path*) in the output's
+    directory; a new file gets the mode the umask gives (as :func:`open` would), an overwritten one keeps its mode.
     """
     path = Path(path)
-    if not force and path.exists():
-        raise FileExistsError(f"output {str(path)!r} exists; pass force=True (CLI: --force) to overwrite it")
-    directory = path.parent if str(path.parent) else Path(".")
-    if not directory.is_dir():
-        raise FileNotFoundError(f"output directory {str(directory)!r} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix if suffix is not None else path.suffix,
-                               dir=directory)
+    check_output_target(path, force=force)
+    base = temp_name(path)
+    ext = suffix if suffix is not None else path.suffix
+    for k in range(1000):
+        tmp_path = base.with_name(base.name + (f".{k}" if k else "") + ext)
+        try:
+            fd = os.open(tmp_path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        except FileExistsError:
+            continue
+        break
+    else:  # pragma: no cover
+        raise FileExistsError(f"cannot create a temporary file beside {str(path)!r}")
     os.close(fd)
-    tmp_path = Path(tmp)
     try:
         yield tmp_path
+        try:
+            mode = os.stat(path).st_mode
+        except FileNotFoundError:
+            mode = None
+        if mode is not None and stat.S_ISREG(mode):
+            os.chmod(tmp_path, stat.S_IMODE(mode))
         os.replace(tmp_path, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):

@@ -3,14 +3,18 @@
 Each module in this package defines ``register(subparsers)``, which adds one sub-command and sets its handler
 through ``parser.set_defaults(func=...)``; the handler takes the parsed arguments and returns an exit code (or None
 for 0).  Errors become one line on stderr: exit code 2 for usage errors (bad option values), 1 for data errors
-(unreadable or unusable files, solver failures).  ``--debug`` shows the traceback instead.
+(unreadable or unusable files, solver failures).  Ctrl-C prints ``sysid: interrupted`` and exits with 130 (SIGTERM:
+``sysid: terminated``, 143); partly written outputs are removed.  ``--debug`` shows the traceback instead.
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import pkgutil
+import signal
 import sys
+import threading
 
 __all__ = ["main", "build_parser"]
 
@@ -29,6 +33,29 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _Terminated(BaseException):
+    """Raised by the SIGTERM handler so that partly written outputs are removed before the process ends."""
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated()
+
+
+def _install_sigterm():
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    try:
+        return signal.signal(signal.SIGTERM, _on_sigterm)
+    except (ValueError, OSError):  # pragma: no cover
+        return None
+
+
+def _restore_sigterm(previous) -> None:
+    if previous is not None:
+        with contextlib.suppress(ValueError, OSError):
+            signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv=None) -> int:
     """Entry point of the ``sysid`` console script; returns the exit code."""
     from .._errors import DataError, SolverError
@@ -38,8 +65,19 @@ def main(argv=None) -> int:
     if not getattr(args, "func", None):
         parser.print_help(sys.stderr)
         return 2
+    previous = _install_sigterm()
     try:
         rc = args.func(args)
+    except KeyboardInterrupt:  # Ctrl-C: temporaries are removed on the way out; one line, exit 130
+        if args.debug:
+            raise
+        print("sysid: interrupted", file=sys.stderr)
+        return 130
+    except _Terminated:
+        if args.debug:
+            raise
+        print("sysid: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except Exception as exc:  # one line, no traceback, unless --debug
         if args.debug:
             raise
@@ -52,6 +90,8 @@ def main(argv=None) -> int:
         msg = str(exc).replace("\n", " ") or type(exc).__name__
         print(f"sysid {args.command}: error: {msg}", file=sys.stderr)
         return code
+    finally:
+        _restore_sigterm(previous)
     return 0 if rc is None else int(rc)
 
 

@@ -3,12 +3,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from pathlib import Path
 
-from .._util import atomic_path, atomic_write
+from .._errors import DataError
+from .._util import atomic_path, atomic_write, check_output_target
 
 __all__ = ["add_data_args", "load_data", "add_output_args", "write_text_output", "write_json_output",
-           "save_figure", "split_names", "refuse_existing", "parse_delays", "parse_floats", "parse_orders",
+           "save_figure", "split_names", "refuse_existing", "check_inputs", "parse_delays", "parse_floats", "parse_orders",
            "parse_feedthrough", "load_validation", "add_structure_args", "selection_report", "read_for_selection",
            "run_selection"]
 
@@ -78,13 +80,50 @@ def save_figure(fig, path, *, force: bool = True) -> Path:
     return Path(path)
 
 
-def refuse_existing(*paths, force: bool) -> None:
-    """Before any work: refuse outputs that exist unless *force* (None entries are options not given)."""
-    if force:
-        return
+def _same_file(a: str, b: str) -> bool:
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def check_inputs(*paths) -> None:
+    """Refuse inputs that exist but are not regular files (a FIFO, device or directory); None entries are options
+    not given.  Missing files are left to the readers, which name them."""
     for path in paths:
-        if path and Path(path).exists():
-            raise FileExistsError(f"output {str(path)!r} exists; pass --force to overwrite it")
+        if path is None or path == "":
+            continue
+        path = str(path)
+        if os.path.exists(path) and not os.path.isfile(path):
+            kind = "a directory" if os.path.isdir(path) else "not a regular file"
+            raise DataError(f"input {path!r} is {kind}; give a file to read")
+
+
+def refuse_existing(*paths, force: bool, inputs=()) -> None:
+    """Before any work: check the outputs *paths* (None entries are options not given) against the *inputs*.
+
+    Refuses, with or without *force*: an output that is one of the inputs (the same file, by resolved path or
+    identity), an output whose directory does not exist, an existing output that is not a regular file, and an
+    input that is not a regular file.  Without *force*, an existing output is refused too.
+    """
+    inputs = [str(p) for p in inputs if p is not None and p != ""]
+    check_inputs(*inputs)
+    for path in paths:
+        if path is None or path == "":
+            continue
+        path = str(path)
+        for src in inputs:
+            if _same_file(path, src):
+                raise FileExistsError(f"output {path!r} is also an input ({src!r}); write the result to another "
+                                      "file (--force does not change this)")
+        try:
+            check_output_target(path, force=force)
+        except FileExistsError as exc:
+            if "force=True" in str(exc):
+                raise FileExistsError(f"output {path!r} exists; pass --force to overwrite it") from None
+            raise
 
 
 def parse_delays(text: str | None, *, allow_auto: bool = False):
@@ -183,7 +222,8 @@ def read_for_selection(args):
     orders = parse_orders(args.orders)
     delays = parse_delays(args.delays, allow_auto=True)
     feedthrough = parse_feedthrough(args.feedthrough)
-    refuse_existing(getattr(args, "output", None), args.plot, args.json, force=args.force)
+    refuse_existing(getattr(args, "output", None), args.plot, args.json, force=args.force,
+                    inputs=[args.data, args.validation])
     raw = load_data(args)
     return raw, (remove_means(raw) if args.detrend == "means" else raw), orders, delays, feedthrough
 

@@ -23,8 +23,6 @@ scales; ``--preset paper`` gives the column study's Table 1 values; the grid opt
 """
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 
 from ._common import add_output_args, save_figure
@@ -110,10 +108,12 @@ def register(sub) -> None:
 
 
 def _check_outputs(args):
-    if not args.force:
-        for target in [args.output] + ([args.plot] if args.plot else []):
-            if Path(target).exists():
-                raise FileExistsError(f"output {target!r} exists; pass --force to overwrite it")
+    from ._common import refuse_existing
+
+    reference = getattr(args, "reference", None)
+    inputs = [args.model, getattr(args, "weight", None), getattr(args, "k0", None),
+              reference if reference and reference.lower() not in ("paper", "none") else None]
+    refuse_existing(args.output, args.plot, force=args.force, inputs=inputs)
 
 
 def _dims(n: int, what: str) -> str:

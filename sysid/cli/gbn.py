@@ -158,7 +158,9 @@ def run(args) -> int:
 
     from .._signals import _levels, gbn, gbn_design
     from .._util import atomic_path, check_int
+    from ._common import refuse_existing
 
+    refuse_existing(args.output, args.plot, force=args.force)  # fail before any work
     n_inputs = check_int("--inputs", args.inputs, minimum=1)
     check_int("--samples", args.samples, minimum=1)
     headers = _channel_headers(args)
@@ -170,14 +172,6 @@ def run(args) -> int:
             rng=args.seed, check=not args.no_check, max_tries=args.max_tries)
     frame = pd.DataFrame(u, columns=headers)
     frame.insert(0, "time", time_col)
-    if args.plot is not None:  # fail before writing anything
-        from pathlib import Path
-
-        plot = Path(args.plot)
-        if not args.force and plot.exists():
-            raise FileExistsError(f"output {args.plot!r} exists; pass --force to overwrite it")
-        if not (plot.parent if str(plot.parent) else Path(".")).is_dir():
-            raise FileNotFoundError(f"output directory {str(plot.parent)!r} does not exist")
     with atomic_path(args.output, force=args.force) as tmp:
         frame.to_csv(tmp, index=False)
     if args.plot is not None:

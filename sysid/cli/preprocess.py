@@ -38,7 +38,7 @@ def run(args) -> int:
     from .. import _preprocess as pp
     from .._io import write_csv
 
-    refuse_existing(args.output, args.history, force=args.force)
+    refuse_existing(args.output, args.history, force=args.force, inputs=[args.data])
     data = load_data(args)
     if args.shift and args.estimate_delays:
         raise ValueError("give --shift or --estimate-delays, not both")

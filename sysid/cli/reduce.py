@@ -77,10 +77,9 @@ def run(args) -> int:
     from .._lti import system_name
     from .._modelio import load_model, save_model
 
-    if not args.force:
-        for target in [args.output] + ([args.plot] if args.plot else []):
-            if Path(target).exists():
-                raise FileExistsError(f"output {target!r} exists; pass --force to overwrite it")
+    from ._common import refuse_existing
+
+    refuse_existing(args.output, args.plot, force=args.force, inputs=[args.model])
     model, info = load_model(args.model, info=True)
     shape = (model.noutputs, model.ninputs)
     orders = _ints(args.orders, "--orders", shape)

@@ -14,7 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._common import add_data_args, add_output_args, load_data, save_figure, split_names, write_json_output
+from ._common import (add_data_args, add_output_args, load_data, refuse_existing, save_figure, split_names,
+                      write_json_output)
 
 __all__ = ["register"]
 
@@ -104,14 +105,10 @@ def run(args) -> int:
     from .._data import jsonable
     from .._validation import compare, residual_tests
 
-    from pathlib import Path
-
     report_path = args.json or args.output
     if args.json and args.output and args.json != args.output:
         raise ValueError(f"give the report file once (--json or -o), got {args.json!r} and {args.output!r}")
-    for out in (report_path, args.plot):  # refuse before the work, not after it
-        if out and not args.force and Path(out).exists():
-            raise FileExistsError(f"output {out!r} exists; pass --force to overwrite it")
+    refuse_existing(report_path, args.plot, force=args.force, inputs=[*args.models, args.data])  # before the work
     args.user_inputs, args.user_outputs, args.user_dt = args.inputs, args.outputs, args.dt
     reports, compared = [], {}
     for path in args.models:
