@@ -71,7 +71,7 @@ import control
 
 from ._data import as_experiments
 from ._errors import SolverError
-from ._lti import as_statespace, freqresp, is_discrete, simulate
+from ._lti import as_statespace, freqresp, is_discrete, markov_parameters, simulate
 from ._util import check_choice, check_finite_array, check_int, check_nonnegative, check_positive
 
 __all__ = ["invalidate", "invalidation_curve", "frequency_bounds", "estimate_noise_bound", "initial_state_fit",
@@ -115,18 +115,6 @@ def _check_names(model, data) -> None:
             # a warning, not an error: preprocessing may rename channels; the counts are checked strictly
             warnings.warn(f"model {kind} {mine} do not match the data's {kind} {list(theirs)}; channels are paired "
                           f"by position", UserWarning, stacklevel=4)
-
-
-def _markov(ss, n: int) -> np.ndarray:
-    """First *n* Markov parameters of a discrete state-space model, shape (n, n_out, n_in)."""
-    A, B, C, D = (np.asarray(m, float) for m in (ss.A, ss.B, ss.C, ss.D))
-    out = np.empty((n, C.shape[0], B.shape[1]))
-    out[0] = D
-    X = B
-    for k in range(1, n):
-        out[k] = C @ X
-        X = A @ X
-    return out
 
 
 class _Operator:
@@ -562,7 +550,7 @@ def _problem(model, data, structure, weight, with_info=False):
     else:
         z = filt(u)
         p = d.n_inputs
-        mk = _markov(G, N)  # (N, ny, nu)
+        mk = markov_parameters(G, N)  # (N, ny, nu)
         ny, nu = mk.shape[1:]
         TG = np.zeros((N * ny, N * nu))
         for k in range(N):
