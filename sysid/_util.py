@@ -15,7 +15,8 @@ import numpy as np
 
 __all__ = [
     "check_positive", "check_nonnegative", "check_finite_array", "check_int", "check_choice", "check_bool",
-    "as_float_matrix", "atomic_write", "atomic_path", "check_output_target", "temp_name", "describe",
+    "as_float_matrix", "atomic_write", "atomic_path", "check_output_target", "temp_name", "remove_stale_temporaries",
+    "describe",
 ]
 
 
@@ -111,6 +112,40 @@ def temp_name(path) -> Path:
     return path.with_name(f".{path.name}{TEMP_MARKER}{os.getpid()}")
 
 
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:          # someone else's live process
+        return True
+    return True
+
+
+def remove_stale_temporaries(path) -> list[Path]:
+    """Remove the temporaries that processes no longer running left beside *path* (``.<name>.sysid-tmp-<pid>...``,
+    e.g. after a killed run); returns the paths removed.  Those of live processes are left alone."""
+    path = Path(path)
+    directory = path.parent if str(path.parent) else Path(".")
+    prefix = f".{path.name}{TEMP_MARKER}"
+    removed = []
+    try:
+        entries = list(directory.iterdir())
+    except OSError:
+        return removed
+    for entry in entries:
+        if not entry.name.startswith(prefix):
+            continue
+        digits = entry.name[len(prefix):].split(".")[0]
+        if not digits.isdigit() or int(digits) == os.getpid() or _alive(int(digits)):
+            continue
+        with contextlib.suppress(OSError):
+            if entry.is_file() and not entry.is_symlink():
+                entry.unlink()
+                removed.append(entry)
+    return removed
+
+
 def check_output_target(path, *, force: bool) -> None:
     """Raise unless *path* can be written: its directory exists, and it is absent or (with *force*) a regular file.
 
@@ -138,6 +173,7 @@ def atomic_path(path, *, force: bool = True, suffix: str | None = None) -> Itera
     """
     path = Path(path)
     check_output_target(path, force=force)
+    remove_stale_temporaries(path)
     base = temp_name(path)
     ext = suffix if suffix is not None else path.suffix
     for k in range(1000):

@@ -239,3 +239,38 @@ def test_ctrl_c_prints_one_line_and_exits_130(log, tmp_path, monkeypatch, capsys
     err = capsys.readouterr().err
     assert err.strip() == "sysid: interrupted"
     assert not out.exists() and _no_temporaries(tmp_path)
+
+
+def test_two_outputs_naming_the_same_file_are_refused(tmp_path, capsys):
+    import sysid
+
+    d = sysid.IOData(y=np.zeros((50, 1)), u=np.ones((50, 1)), dt=1.0)
+    src = tmp_path / "s.csv"
+    sysid.write_csv(src, d)
+    out = tmp_path / "x.csv"
+    rc = main(["preprocess", str(src), "--time", "time", "--inputs", "u1", "--outputs", "y1", "-o", str(out),
+               "--history", str(tmp_path / "." / "x.csv")])
+    assert rc != 0 and not out.exists()
+    assert "two outputs of this command name the same file" in capsys.readouterr().err
+
+
+def test_stale_temporaries_of_dead_processes_are_removed(tmp_path):
+    from sysid._util import TEMP_MARKER, atomic_write
+
+    dead = _dead_pid()
+    target = tmp_path / "w.json"
+    stale = tmp_path / f".w.json{TEMP_MARKER}{dead}.json"
+    live = tmp_path / f".w.json{TEMP_MARKER}{os.getppid()}.json"           # a live process: left alone
+    stale.write_text("partial")
+    live.write_text("in progress")
+    atomic_write(target, "{}\n", force=False)
+    assert target.read_text() == "{}\n"
+    assert not stale.exists() and live.exists()
+
+
+def _dead_pid() -> int:
+    import subprocess
+
+    p = subprocess.Popen(["true"])
+    p.wait()
+    return p.pid

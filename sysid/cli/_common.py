@@ -105,15 +105,18 @@ def refuse_existing(*paths, force: bool, inputs=()) -> None:
     """Before any work: check the outputs *paths* (None entries are options not given) against the *inputs*.
 
     Refuses, with or without *force*: an output that is one of the inputs (the same file, by resolved path or
-    identity), an output whose directory does not exist, an existing output that is not a regular file, and an
+    identity), two outputs naming the same file, an output whose directory does not exist, an existing output that is not a regular file, and an
     input that is not a regular file.  Without *force*, an existing output is refused too.
     """
     inputs = [str(p) for p in inputs if p is not None and p != ""]
     check_inputs(*inputs)
-    for path in paths:
-        if path is None or path == "":
-            continue
-        path = str(path)
+    outputs = [str(p) for p in paths if p is not None and p != ""]
+    for k, path in enumerate(outputs):
+        for other in outputs[:k]:
+            if os.path.realpath(path) == os.path.realpath(other):
+                raise FileExistsError(f"two outputs of this command name the same file {path!r}; give each its own "
+                                      "file")
+    for path in outputs:
         for src in inputs:
             if _same_file(path, src):
                 raise FileExistsError(f"output {path!r} is also an input ({src!r}); write the result to another "

@@ -137,7 +137,8 @@ def run(args):
             raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {val}")
     if args.max_samples < 50:
         raise ValueError(f"--max-samples must be >= 50, got {args.max_samples}")
-    refuse_existing(args.output, args.mat, args.csv, args.plot, force=args.force, inputs=[args.model, args.data])  # before the work
+    refuse_existing(args.output, args.mat, args.csv, args.plot, force=args.force,
+                    inputs=[args.model, args.data])  # before the work
     model, info = sysid.load_model(args.model, scaled=True, info=True)
     replays_shift = any(h.get("step") == "shift" for h in info.get("history") or [])
     io_delay = info.get("io_delay")
