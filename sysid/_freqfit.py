@@ -73,7 +73,7 @@ import scipy.optimize
 import control
 
 from ._errors import IllConditionedWarning, SolverError
-from ._lti import (advance, as_statespace, element, freqresp, is_discrete, leading_zero_samples,
+from ._lti import (advance, as_statespace, element, freqresp, is_discrete, leading_zero_samples, pole_rates,
                    minimal_realization, signal_name, system_name)
 from ._util import check_choice, check_finite_array, check_int, check_positive, describe
 
@@ -1078,16 +1078,8 @@ def _element_orders(model) -> np.ndarray | None:
 def default_grid(model, n_points: int = 200) -> np.ndarray:
     """A log-spaced grid covering the model's poles: 0.1 x the slowest to 10 x the fastest pole (capped at the
     Nyquist frequency ``pi/dt`` of a sampled model), at most 7 decades wide."""
-    p = np.asarray(control.poles(model), dtype=complex)
-    if is_discrete(model):
-        dt = 1.0 if model.dt is True else float(model.dt)
-        p = p[np.abs(p) > 1e-12]
-        mag = np.abs(np.log(p)) / dt
-        hi = np.pi / dt
-    else:
-        mag = np.abs(p)
-        hi = None
-    mag = mag[mag > 0]
+    mag = pole_rates(model)
+    hi = np.pi / (1.0 if model.dt is True else float(model.dt)) if is_discrete(model) else None
     if mag.size == 0:
         lo_m, hi_m = 1e-3, 1e3
     else:

@@ -67,6 +67,19 @@ def is_discrete(sys) -> bool:
     return dt is not None and dt is not False and dt != 0
 
 
+def pole_rates(model) -> np.ndarray:
+    """The model's pole magnitudes as rates [rad/s], zero ones dropped: ``|p|`` for a continuous model,
+    ``|log p| / dt`` for a sampled one (poles at ``z = 0``, e.g. dead-time samples, dropped)."""
+    p = np.asarray(control.poles(model), dtype=complex)
+    if is_discrete(model):
+        dt = 1.0 if model.dt is True else float(model.dt)
+        p = p[np.abs(p) > 1e-12]
+        mag = np.abs(np.log(p)) / dt
+    else:
+        mag = np.abs(p)
+    return mag[mag > 0]
+
+
 def as_statespace(sys) -> control.StateSpace:
     """A ``StateSpace`` copy of *sys* keeping ``dt`` and signal names (MIMO tf->ss needs slycot)."""
     if isinstance(sys, control.StateSpace):

@@ -26,7 +26,7 @@ import numpy as np
 import pandas as pd
 
 from ._data import IOData, as_experiments
-from ._lti import is_discrete
+from ._lti import freqresp, pole_rates
 from ._util import check_choice, check_int, check_positive
 
 __all__ = ["uncertainty_weight", "UncertaintyWeight", "weight_grid"]
@@ -42,12 +42,9 @@ def weight_grid(model, data: IOData, n_omega: int = 200, omega_min: float | None
     and the model's slowest pole, to the Nyquist frequency ``pi / dt``; *n_omega* log-spaced points."""
     dt = float(data.dt)
     w_lo = 2 * math.pi / (data.n_samples * dt)
-    p = np.asarray(model.poles(), complex)
-    if p.size:
-        rates = np.abs(np.log(np.maximum(np.abs(p), 1e-300)) / dt) if is_discrete(model) else np.abs(p)
-        rates = rates[rates > 0]
-        if rates.size:
-            w_lo = min(w_lo, float(rates.min()))
+    rates = pole_rates(model)
+    if rates.size:
+        w_lo = min(w_lo, float(rates.min()))
     lo = 0.1 * w_lo if omega_min is None else check_positive("omega_min", omega_min)
     hi = math.pi / dt if omega_max is None else check_positive("omega_max", omega_max)
     if not lo < hi:
@@ -156,8 +153,6 @@ class UncertaintyWeight:
 
 
 def _resp(weight, omega):
-    from ._lti import freqresp
-
     r = freqresp(weight, np.asarray(omega, float))
     return r[:, 0, 0] if r.shape[1:] == (1, 1) else np.linalg.norm(r, ord=2, axis=(1, 2))
 
