@@ -219,7 +219,7 @@ def uncertainty_weight(model, data, *, delay_max: float | None = None, method: s
     """
     from ._delay import delay_bound
     from ._invalidation import estimate_noise_bound, frequency_bounds, invalidate
-    from ._weights import combine_uncertainty, fill_uninformed, fit_weight
+    from ._weights import combine_uncertainty, fill_uninformed
 
     check_choice("method", method, _METHODS)
     check_choice("rule", rule, ("product", "sum"))

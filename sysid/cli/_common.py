@@ -6,6 +6,8 @@ import json
 import os
 from pathlib import Path
 
+import numpy as np
+
 from .._errors import DataError
 from .._util import atomic_path, atomic_write, check_output_target
 
@@ -127,6 +129,37 @@ def refuse_existing(*paths, force: bool, inputs=()) -> None:
             if "force=True" in str(exc):
                 raise FileExistsError(f"output {path!r} exists; pass --force to overwrite it") from None
             raise
+
+
+def check_sample_time(model, data, model_file, log_file) -> None:
+    """A sampled model and the log it is compared with must share ``dt``: one line naming both files."""
+    from .._lti import is_discrete
+
+    if is_discrete(model) and model.dt is not True and abs(float(model.dt) - float(data.dt)) > 1e-9 * float(data.dt):
+        raise ValueError(f"model file {model_file} is sampled at dt = {float(model.dt):g} s but the log {log_file} "
+                         f"has dt = {float(data.dt):g} s (after its preprocessing); resample the log (--resample) or "
+                         "refit the model")
+
+
+def sampled_with_dead_times(model, io_delay, dt: float, model_file):
+    """*model* sampled at *dt* (zero-order hold, when continuous) with the model file's dead times *io_delay*
+    [s] as exact shift registers (they must be whole multiples of *dt*)."""
+    import control
+
+    from .._lti import as_statespace, is_discrete
+    from .._modelio import add_io_delay
+
+    ss = as_statespace(model)
+    if not is_discrete(ss):
+        ss = control.sample_system(ss, dt, method="zoh")
+    delay = np.asarray(0.0 if io_delay is None else io_delay, float)
+    if np.any(delay > 0):
+        d = delay / dt
+        if not np.allclose(d, np.round(d), atol=1e-6):
+            raise ValueError(f"model file {model_file}: its dead times {delay.tolist()} s are not whole multiples of "
+                             f"the log's dt = {dt:g} s")
+        ss = add_io_delay(ss, np.round(d).astype(int))
+    return ss
 
 
 def parse_delays(text: str | None, *, allow_auto: bool = False):

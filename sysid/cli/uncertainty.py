@@ -27,7 +27,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._common import add_data_args, add_output_args, refuse_existing, save_figure, split_names
+from ._common import (add_data_args, add_output_args, check_sample_time, refuse_existing, sampled_with_dead_times,
+                      save_figure, split_names)
 
 
 def register(sub) -> None:
@@ -107,16 +108,11 @@ def _scaled_data(args, model, info):
 
 def _check_pair(args, model, data):
     """The model file and the log must describe the same channels and sample time."""
-    from .._lti import is_discrete
-
     if model.ninputs != data.n_inputs or model.noutputs != data.n_outputs:
         raise ValueError(f"model file {args.model} has {model.ninputs} inputs and {model.noutputs} outputs but the "
                          f"log {args.data} gives {data.n_inputs} inputs {data.inputs} and {data.n_outputs} outputs "
                          f"{data.outputs}")
-    if is_discrete(model) and model.dt is not True and abs(float(model.dt) - float(data.dt)) > 1e-9 * float(data.dt):
-        raise ValueError(f"model file {args.model} is sampled at dt = {float(model.dt):g} s but the log {args.data} "
-                         f"has dt = {float(data.dt):g} s (after its preprocessing); resample the log (--resample) or "
-                         "refit the model")
+    check_sample_time(model, data, args.model, args.data)
 
 
 def _say(text: str) -> None:
@@ -148,16 +144,7 @@ def run(args):
     if not is_discrete(model) and not replays_shift and io_delay is not None and np.any(np.asarray(io_delay) != 0):
         # a continuous model with dead times (a reduced model): sampled at the log's dt with the dead times as
         # exact shift registers
-        import control
-
-        from .._modelio import add_io_delay
-
-        d = np.asarray(io_delay, float) / float(data.dt)
-        if not np.allclose(d, np.round(d), atol=1e-6):
-            raise ValueError(f"model file {args.model}: its dead times {np.asarray(io_delay).tolist()} s are not whole "
-                             f"multiples of the log's dt = {float(data.dt):g} s")
-        model = add_io_delay(control.sample_system(control.ss(model), float(data.dt), method="zoh"),
-                             np.round(d).astype(int))
+        model = sampled_with_dead_times(model, io_delay, float(data.dt), args.model)
         _say(f"the model's dead times {np.asarray(io_delay).tolist()} s are included as shift registers")
     _check_pair(args, model, data)
     omega = None

@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._common import (add_data_args, add_output_args, load_data, refuse_existing, save_figure, split_names,
-                      write_json_output)
+from ._common import (add_data_args, add_output_args, check_sample_time, load_data, refuse_existing,
+                      sampled_with_dead_times, save_figure, split_names, write_json_output)
 
 __all__ = ["register"]
 
@@ -43,10 +43,8 @@ def register(subparsers) -> None:
 
 def _prepare(args):
     """(model sampled at the data's dt with delays, data in the model's channel order and units, info)."""
-    import control
-
-    from .._lti import as_statespace, is_discrete
-    from .._modelio import add_io_delay, load_model
+    from .._lti import is_discrete
+    from .._modelio import load_model
 
     model, info = load_model(args.model, as_ss=True, info=True)
     m_in, m_out = list(model.input_labels), list(model.output_labels)
@@ -66,9 +64,7 @@ def _prepare(args):
         data = load_data(args)
     except DataError as exc:
         raise DataError(f"model file {args.model} and log {args.data} do not match: {exc}") from None
-    if is_discrete(model) and model.dt is not True and abs(float(model.dt) - data.dt) > 1e-9 * data.dt:
-        raise ValueError(f"model file {args.model} is sampled at dt = {float(model.dt):g} s but the log {args.data} "
-                         f"has dt = {data.dt:g} s; resample the log (--resample) or refit the model")
+    check_sample_time(model, data, args.model, args.data)
     data = data.replace(inputs=m_in, outputs=m_out)  # user columns map to the model's channels by position
     if args.detrend == "means":
         from .._preprocess import remove_means
@@ -88,16 +84,7 @@ def _prepare(args):
                              f"(steps: {[h.get('step') for h in info['history']]!r})")
         for h in steps:
             data = highpass(data, zero=h["zero"], pole=h["pole"], order=h["order"])
-    ss = as_statespace(model)
-    if not is_discrete(ss):
-        ss = control.sample_system(ss, data.dt, method="zoh")
-    delay = np.asarray(info["io_delay"], float)
-    if np.any(delay > 0):
-        d = delay / data.dt
-        if not np.allclose(d, np.round(d), atol=1e-6):
-            raise ValueError(f"the model's dead times {delay.tolist()} s are not whole multiples of the data's "
-                             f"dt = {data.dt:g} s")
-        ss = add_io_delay(ss, np.round(d).astype(int))
+    ss = sampled_with_dead_times(model, info["io_delay"], data.dt, args.model)
     return ss, data, info
 
 
