@@ -443,7 +443,8 @@ _X0 = ("auto", "estimate", "zero")
 _REST_LEVEL = 0.99
 
 
-def initial_state_fit(G, u: np.ndarray, y: np.ndarray, x0: str = "auto") -> tuple[np.ndarray, np.ndarray, dict]:
+def initial_state_fit(G, u: np.ndarray, y: np.ndarray, x0: str = "auto", *, forced=None,
+                      O=None) -> tuple[np.ndarray, np.ndarray, dict]:
     """The nominal model's forced output ``G u`` and its free response ``O x0`` on a record.
 
     ``x0="estimate"``: ``x0`` by least squares on ``y - G u`` (``O`` the free-response regressors ``C A^t``);
@@ -451,20 +452,20 @@ def initial_state_fit(G, u: np.ndarray, y: np.ndarray, x0: str = "auto") -> tupl
     the residual sum of squares exceeds the 99 % quantile of ``chi2(n_states)`` times the residual variance (the
     F-type test of a nuisance with ``n_states`` parameters; docs/method.md §10).  Returns ``(yG, y_free, info)``;
     *info* holds ``x0`` ("estimated" or "zero"), ``at_rest`` (the test's verdict, or None when not tested) and the
-    statistic."""
+    statistic.  *forced* (``G u``) and *O* (``(N, n_y, n)``) may be given when already computed."""
     from scipy.stats import chi2
 
     from .estimation._ssfilter import ss_free
 
     check_choice("x0", x0, _X0)
-    yG = simulate(G, u)
+    yG = simulate(G, u) if forced is None else forced
     n = int(G.nstates)
     free = np.zeros_like(yG)
     info = {"x0": "zero", "at_rest": None, "statistic": None, "threshold": None}
     if x0 == "zero" or n == 0:
         return yG, free, info
-    A, C = np.asarray(G.A, float), np.asarray(G.C, float)
-    O = ss_free(A, C, len(u))                                 # (N, n_y, n)
+    if O is None:
+        O = ss_free(np.asarray(G.A, float), np.asarray(G.C, float), len(u))     # (N, n_y, n)
     r0 = (y - yG).ravel()
     Om = O.reshape(-1, n)
     xh = np.linalg.lstsq(Om, r0, rcond=None)[0]
@@ -778,7 +779,7 @@ def invalidate(model, data, *, structure: str = "output-multiplicative", weight=
     if n_fft is not None:
         n_fft = check_int("n_fft", n_fft, minimum=2)
     runs, err = [], None
-    for kind, v, z, Q, N, info in _variants(model, data, structure, weight, x0, alpha):
+    for kind, v, z, Q, N, info in _variants(model, data, structure, weight, x0):
         try:
             runs.append((kind, v, z, Q) + _solve(v, z, info["p"], info["TG"], info["cG"], alpha, n_fft=n_fft,
                                                  tol=tol, max_iter=max_iter, Q=Q))
@@ -799,22 +800,26 @@ def invalidate(model, data, *, structure: str = "output-multiplicative", weight=
                               noise_bound_estimated=estimated, notes=_x0_notes(x0, rest, kind))
 
 
-def _variants(model, data, structure, weight, x0, alpha):
-    """The problems to solve for the initial-state option *x0*: the model at rest always (one admissible initial
-    state), and, with ``"estimate"`` or ``"auto"`` on a record that does not start at rest, the problem with the
-    model's free response admitted beside the noise (``Q`` its basis) and, for the output-multiplicative structure,
-    the uncertainty acting on the free response found (:func:`_free_response_estimate`).  Yields
-    ``(kind, v, z, Q, N, info)``."""
+def _variants(model, data, structure, weight, x0):
+    """The problems to solve for the initial-state option *x0*, in the order to try them: with ``"estimate"``, or
+    ``"auto"`` on a record that does not start at rest, first the problem with the model's free response admitted
+    beside the noise (``Q`` its basis) and, for the output-multiplicative structure, the uncertainty acting on the
+    free response found (:func:`_free_response_estimate`); then the model at rest (one admissible initial state).
+    Yields ``(kind, v, z, Q, N, info)``."""
+    from .estimation._ssfilter import ss_free
+
     check_choice("x0", x0, _X0)
     v, z, p, TG, cG, N, info = _problem(model, data, structure, weight, with_info=True)
     info.update(p=p, TG=TG, cG=cG)
-    rest = initial_state_fit(info["G"], info["u"], info["y"], x0)[2]
+    G = info["G"]
+    O = ss_free(np.asarray(G.A, float), np.asarray(G.C, float), N) if x0 != "zero" and G.nstates else None
+    rest = initial_state_fit(G, info["u"], info["y"], x0, forced=info["forced"], O=O)[2]
     info["rest"] = rest
     if rest["x0"] == "estimated":
         zk = z
-        Q = _free_basis(info["G"], N)
+        Q = _free_basis(O)
         if structure == "output-multiplicative":
-            info["free"] = _free_response_estimate(info, v, z, p, alpha, 1e-3, 1000)
+            info["free"] = _free_response_estimate(info, v, z, O)
             zk = z + info["filt"](info["free"])
         else:                        # Delta does not act on the free response: least squares on v is unbiased
             info["free"] = (Q @ (Q.T @ v.ravel())).reshape(v.shape)
@@ -845,20 +850,14 @@ def _lagged(x: np.ndarray, L: int) -> np.ndarray:
     return out
 
 
-def _free_response_estimate(info, v, z, p, alpha, tol, max_iter):
+def _free_response_estimate(info, v, z, O):
     """The nominal model's free response ``O x0`` for the output-multiplicative structure, where the uncertainty
     also acts on it (``v = Delta (z + W O x0) + O x0 + d``, bilinear in ``Delta`` and ``x0``): ``Delta`` is
     approximated by a FIR filter of ``L = min(30, N / 10)`` taps for this purpose only, and the two are found by
     alternating least squares (``Delta`` for fixed ``x0``, then ``x0`` for fixed ``Delta``), from the
-    least-squares ``x0`` of the nominal model."""
-    from .estimation._ssfilter import ss_free
-
-    G = info["G"]
-    n = int(G.nstates)
-    N, n_y = v.shape
-    q = z.shape[1]
+    least-squares ``x0`` of the nominal model.  *O*: the free-response regressors ``(N, n_y, n)``."""
+    N, n_y, n = O.shape
     L = int(max(1, min(30, N // 10)))
-    O = ss_free(np.asarray(G.A, float), np.asarray(G.C, float), N)           # (N, n_y, n)
     Om = O.reshape(-1, n)
     x = np.linalg.lstsq(Om, v.ravel(), rcond=None)[0]
     filt = info["filt"]
@@ -880,13 +879,9 @@ def _free_response_estimate(info, v, z, p, alpha, tol, max_iter):
     return (Om @ x).reshape(v.shape)
 
 
-def _free_basis(G, N: int) -> np.ndarray:
-    """Orthonormal basis ``(N n_y, r)`` of the nominal model's free responses ``C A^t x0`` over *N* samples."""
-    from .estimation._ssfilter import ss_free
-
-    n = int(G.nstates)
-    O = ss_free(np.asarray(G.A, float), np.asarray(G.C, float), N).reshape(-1, n)
-    U, sv, _ = np.linalg.svd(O, full_matrices=False)
+def _free_basis(O: np.ndarray) -> np.ndarray:
+    """Orthonormal basis ``(N n_y, r)`` of the nominal model's free responses ``C A^t x0`` (*O*: ``(N, n_y, n)``)."""
+    U, sv, _ = np.linalg.svd(O.reshape(-1, O.shape[2]), full_matrices=False)
     keep = sv > 1e-10 * max(sv[0], 1e-300) if sv.size else np.zeros(0, bool)
     return U[:, keep]
 
@@ -919,7 +914,7 @@ def invalidation_curve(model, data, noise_bounds, *, structure: str = "output-mu
     low = np.full(a.size, np.inf)
     err = None
     # every admissible initial-state variant (:func:`_variants`); per bound the smallest certified gamma_min
-    for kind, v, z, Q, N, info in _variants(model, data, structure, weight, x0, float(np.max(a))):
+    for kind, v, z, Q, N, info in _variants(model, data, structure, weight, x0):
         state = None
         for i in order:
             try:
@@ -1051,7 +1046,7 @@ def frequency_bounds(model, data=None, *, omega=None, method: str = "smith-doyle
         return FrequencyBounds(omega=w, bound=b, method=method, structure=structure, noise_bound=alpha,
                                details=pd.DataFrame({"omega": w, "radius_F": Rn}))
     # the first variant: with the free response when the record does not start at rest (an estimate either way)
-    kind, v, z, _, N, info = next(_variants(model, data, structure, None, x0, alpha))
+    kind, v, z, _, N, info = next(_variants(model, data, structure, None, x0))
     p = info["p"]
     if kind == "estimated":
         v = v - info["free"]
