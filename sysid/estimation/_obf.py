@@ -41,7 +41,7 @@ import scipy.linalg
 
 from .._data import as_experiments, jsonable
 from .._errors import DataError, IllConditionedWarning
-from .._util import check_bool, check_choice, check_int, check_positive, describe
+from .._util import check_choice, check_int, check_positive, describe
 from ._basis import _canonical_poles
 from ._lsq import _prepare, _subproblem, feedthrough_label, feedthrough_rows
 from ._poles import _poles_from_groups
