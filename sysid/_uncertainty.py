@@ -174,7 +174,8 @@ def _cover(omega, l, order):
 
 
 def uncertainty_weight(model, data, *, delay_max: float | None = None, method: str = "shaped",
-                       noise_bound="estimate", x0: str = "auto", rule: str = "product", order: int = 3,
+                       noise_bound="estimate", noise_rel: float | None = None, x0: str = "auto",
+                       rule: str = "product", order: int = 3,
                        omega=None, max_samples: int = 2000, tol: float = 1e-3, max_iter: int = 20000,
                        progress=None) -> UncertaintyWeight:
     """Output-multiplicative uncertainty weight ``l_Delta(s)`` of *model* from the record *data* (module
@@ -196,6 +197,8 @@ def uncertainty_weight(model, data, *, delay_max: float | None = None, method: s
     noise_bound : float or "estimate"
         ``||d||_2`` over the invalidated samples; default estimated from the first differences of the model's
         residual (:func:`sysid.estimate_noise_bound`).
+    noise_rel : float, optional
+        The noise bound as a fraction of ``||y||_2`` over the invalidated samples (instead of *noise_bound*).
     x0 : {"auto", "estimate", "zero"}
         Initial state of the model on the record (:func:`sysid.invalidate`).
     rule : {"product", "sum"}
@@ -239,7 +242,13 @@ def uncertainty_weight(model, data, *, delay_max: float | None = None, method: s
     inv_data = d if d.n_samples <= max_samples else d[:max_samples]
     if inv_data is not d:
         notes.append(f"the time-domain invalidation used the first {inv_data.n_samples} of {d.n_samples} samples")
-    if isinstance(noise_bound, str):
+    if noise_rel is not None:
+        if not (isinstance(noise_bound, str) and noise_bound == "estimate"):
+            raise ValueError("give either noise_bound or noise_rel, not both")
+        if not noise_rel >= 0:
+            raise ValueError(f"noise_rel must be >= 0, got {noise_rel!r}")
+        alpha, source = float(noise_rel) * float(np.linalg.norm(inv_data.y)), "relative"
+    elif isinstance(noise_bound, str):
         check_choice("noise_bound", noise_bound, ("estimate",))
         alpha, source = estimate_noise_bound(model, inv_data, x0=x0), "estimated"
     else:

@@ -73,3 +73,12 @@ def test_estimation_results_are_accepted():
     assert a.gamma_min == pytest.approx(b.gamma_min)
     assert sysid.invalidate(res, d, tol=1e-3).gamma_min == pytest.approx(
         sysid.invalidate(res.model, d, tol=1e-3).gamma_min)
+
+
+def test_relative_noise_bound_is_taken_on_the_invalidated_samples():
+    G, d, _ = _allpass_case(400)
+    r = sysid.uncertainty_weight(G, d, method="constant", noise_rel=0.01, x0="zero", max_samples=300)
+    assert r.noise_bound == pytest.approx(0.01 * np.linalg.norm(np.asarray(d.y)[:300]))
+    assert r.noise_bound_source == "relative" and r.n_samples == 300
+    with pytest.raises(ValueError, match="not both"):
+        sysid.uncertainty_weight(G, d, noise_bound=0.1, noise_rel=0.01)

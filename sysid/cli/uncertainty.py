@@ -153,12 +153,11 @@ def run(args):
     if args.noise_bound is not None:
         alpha, how = args.noise_bound, "given"
     elif args.noise_rel is not None:
-        n_inv = min(data.n_samples, args.max_samples)
-        alpha, how = args.noise_rel * float(np.linalg.norm(data.y[:n_inv])), f"{args.noise_rel:g} x ||y||_2"
+        alpha, how = "estimate", f"{args.noise_rel:g} x ||y||_2"
     else:
         alpha, how = "estimate", "estimated from the first differences of the model's residual"
     res = sysid.uncertainty_weight(model, data, delay_max=args.delay_max, method=args.method, noise_bound=alpha,
-                                   x0=args.x0, rule=args.rule, order=args.order, omega=omega,
+                                   noise_rel=args.noise_rel, x0=args.x0, rule=args.rule, order=args.order, omega=omega,
                                    max_samples=args.max_samples, tol=args.tol, max_iter=args.max_iter,
                                    progress=_say)
     _say(res.summary())
