@@ -28,6 +28,8 @@ The data flow, and where each step lives:
   :func:`delay_weight`, :func:`delay_cover` (:class:`DelayCover`), :func:`combine_uncertainty`, :func:`fit_weight`
   (:class:`WeightFit`), :func:`weight_response`, :func:`check_weight`, :func:`plot_weight`, :func:`save_weight` /
   :func:`load_weight` (:data:`WEIGHT_FORMAT`).
+* **fleets of logs** (:mod:`sysid.batch`) -- :func:`sysid.batch.fit_many` (every log of a campaign on Dask, one
+  row per log, resumable) and :func:`sysid.batch.monte_carlo`.
 * **the paper's own numbers** -- :mod:`sysid.paper`; errors -- :class:`SysidError`, :class:`DataError`,
   :class:`SolverError`, :class:`IllConditionedWarning`.
 
@@ -60,6 +62,7 @@ from ._weights import (WEIGHT_FORMAT, WeightFit, check_weight, combine_uncertain
 from ._uncertainty import UncertaintyWeight, uncertainty_weight, weight_grid
 from . import paper
 from . import datasets
+from . import batch
 
 __version__ = "0.1.0"
 
@@ -92,4 +95,5 @@ __all__ = [
     # the paper
     "paper",
     "datasets",
+    "batch",
 ]

@@ -285,3 +285,13 @@ def test_monte_carlo_checks_its_arguments():
         monte_carlo(_simulate, 3, 5, client="serial")
     with pytest.raises(ValueError, match="workers"):
         monte_carlo(_simulate, _estimate, 5, client="serial", workers=2)
+
+
+def test_the_guide_lists_every_configuration_key():
+    from sysid.batch import CONFIG_KEYS, PREPROCESSING_KEYS, UNCERTAINTY_KEYS
+
+    text = (ROOT / "docs" / "batch.md").read_text(encoding="utf-8")
+    for keys in (CONFIG_KEYS, PREPROCESSING_KEYS, UNCERTAINTY_KEYS):
+        for k in keys:
+            if k not in ("preprocessing", "uncertainty"):
+                assert f"| `{k}` |" in text, k
