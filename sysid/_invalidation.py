@@ -36,7 +36,10 @@ solves ``(I + Z^T Z) x = r`` by the Woodbury identity with one Cholesky factor o
 ``v = Delta z``: the rows of ``Delta`` decouple), which is well conditioned because of the identity.  Convolutions
 are FFTs, so an iteration costs ``O(N^2)`` (the triangular solves) plus ``O(K log K)``.  The returned certificate
 is the Markov sequence ``h`` (and its tail) with the noise ``d = v - Z h``, ``||d|| <= alpha`` checked, and
-``gamma_min`` is ``max_k sigma_max(DFT_K(h))`` evaluated afresh from ``h``.
+``gamma_min`` is ``max_k sigma_max(DFT_K(h))`` evaluated afresh from ``h``.  It certifies the Toeplitz norm of
+the first ``N`` parameters, hence (Caratheodory-Fejer) the existence of a ``Delta`` with ``||Delta||_inf <=
+gamma_min``; the stored sequence read as an FIR filter is not that ``Delta`` (its peak gain between the ``K`` DFT
+frequencies is larger: :meth:`ConsistencyCertificate.fir_peak_gain`).
 
 *Lower bound.*  If ``T_h T_z = T_{v-d}`` (``T_z`` the ``N n_z x N`` block Toeplitz matrix of the vector sequence
 ``z``), then for every ``x in R^N``: ``||T_{v-d} x|| <= ||T_h|| ||T_z x||`` and ``||T_d x|| <= ||T_x|| alpha``, so
@@ -75,7 +78,8 @@ from ._lti import as_statespace, freqresp, is_discrete, markov_parameters, simul
 from ._util import check_choice, check_finite_array, check_int, check_nonnegative, check_positive
 
 __all__ = ["invalidate", "invalidation_curve", "frequency_bounds", "estimate_noise_bound", "initial_state_fit",
-           "InvalidationResult", "InvalidationCurve", "ConsistencyCertificate", "InvalidationWitness",
+           "InvalidationResult", "InvalidationCurve", "ConsistencyCertificate", "CertifiedExtension",
+           "InvalidationWitness",
            "FrequencyBounds"]
 
 _RELAX = 1.6
@@ -270,20 +274,123 @@ def _prox_max_sigma(q: np.ndarray, tau: float, K: int):
     return scipy.fft.ifft(Fn, axis=0).real, t
 
 
+# ------------------------------------------------------------------------------------------- extension
+def _sqrtm_psd(M):
+    """Symmetric square root of a positive semidefinite matrix (eigendecomposition)."""
+    lam, V = np.linalg.eigh(0.5 * (M + M.T))
+    return (V * np.sqrt(np.maximum(lam, 0.0))) @ V.T
+
+
+def _schur_parameters(c: np.ndarray) -> np.ndarray:
+    """Schur parameters ``rho_0..rho_{N-1}`` (p x q, strict contractions) of the first N power-series
+    coefficients *c* ``(N, p, q)`` of a contractive analytic matrix function (the matrix Schur algorithm,
+    ``S_{k+1} = z^-1 D_{rho*}^-1 (S_k - rho_k)(I - rho_k^T S_k)^-1 D_rho``).  ``ValueError`` when a parameter is
+    not a strict contraction: the coefficients admit no extension of norm < 1 (or only at the edge)."""
+    import scipy.linalg
+
+    c = np.array(c, dtype=float)
+    N, p, q = c.shape
+    rhos = np.empty_like(c)
+    for k in range(N):
+        rho = c[0].copy()
+        rhos[k] = rho
+        s = np.linalg.norm(rho, 2)
+        if not s < 1.0 - 1e-12:
+            raise ValueError(f"Schur parameter {k} has norm {s:.12g} >= 1: the Markov parameters admit no extension "
+                             f"with ||Delta||_inf below this level")
+        if c.shape[0] == 1:
+            break
+        Dq = _sqrtm_psd(np.eye(q) - rho.T @ rho)          # D_rho
+        Dp = _sqrtm_psd(np.eye(p) - rho @ rho.T)          # D_rho*
+        M = c.shape[0] - 1
+        A = c[1:]                                         # (S - rho) / z
+        B = -np.einsum("ij,njk->nik", rho.T, c[:M])      # I - rho^T S, coefficients 0..M-1
+        B[0] += np.eye(q)
+        B0inv = np.linalg.inv(B[0])
+        Bn = np.einsum("nij,jk->nik", B, B0inv)           # B B_0^-1: identity first block
+        An = np.einsum("nij,jk->nik", A, B0inv)
+        # X Bn = An, Bn block upper-triangular Toeplitz with unit diagonal: a unit lower-triangular solve
+        i, j = np.indices((M, M))
+        T = np.where((i >= j)[:, :, None, None], np.transpose(Bn, (0, 2, 1))[np.clip(i - j, 0, None)], 0.0)
+        T = T.transpose(0, 2, 1, 3).reshape(M * q, M * q)
+        rhs = An.transpose(0, 2, 1).reshape(M * q, p)     # rows: X_n^T stacked
+        X = scipy.linalg.solve_triangular(T, rhs, lower=True, unit_diagonal=True, check_finite=False)
+        X = X.reshape(M, q, p).transpose(0, 2, 1)
+        c = np.einsum("ij,njk,kl->nil", np.linalg.inv(Dp), X, Dq)
+    return rhos
+
+
+def _lattice(rhos: np.ndarray, gamma: float, dt):
+    """State space of ``gamma * S_0``, ``S_k = rho_k + D_rho_k* (z S_{k+1}) (I + rho_k^T z S_{k+1})^-1 D_rho_k``,
+    ``S_N = 0``: a chain of lossless sections (each an LFT of the orthogonal Halmos matrix of ``rho_k``) with
+    one delay between neighbours, so ``||S_0||_inf <= 1`` for any strict contractions ``rho_k``.  State
+    ``x_k`` = the output of section ``k + 1`` one step earlier."""
+    N, p, q = rhos.shape
+    n = (N - 1) * p
+    A = np.zeros((n, n))
+    B = np.zeros((n, q))
+    P, Q = np.eye(q), np.zeros((q, n))            # input of section k = P w + Q x
+    C = np.zeros((p, n))
+    D = rhos[0].copy()
+    for k in range(N):
+        rho = rhos[k]
+        Dq = _sqrtm_psd(np.eye(q) - rho.T @ rho)
+        Dp = _sqrtm_psd(np.eye(p) - rho @ rho.T)
+        outx = rho @ Q                               # output of section k: rho (P w + Q x) + Dp x_k
+        if k < N - 1:
+            outx[:, k * p:(k + 1) * p] += Dp
+        if k == 0:
+            C = outx
+        else:
+            A[(k - 1) * p:k * p] = outx
+            B[(k - 1) * p:k * p] = rho @ P
+        # input of section k + 1: D_rho (P w + Q x) - rho^T x_k
+        Qn = Dq @ Q
+        if k < N - 1:
+            Qn[:, k * p:(k + 1) * p] -= rho.T
+        P, Q = Dq @ P, Qn
+    return control.ss(A, B, gamma * C, gamma * D, dt)
+
+
+def _lattice_response(rhos: np.ndarray, omega_dt: np.ndarray) -> np.ndarray:
+    """``S_0(e^{-j omega dt})`` by the backward recursion of the sections (each maps contractions to
+    contractions, so the evaluation is stable); shape ``(n, p, q)``."""
+    N, p, q = rhos.shape
+    z = np.exp(-1j * omega_dt)[:, None, None]
+    S = np.zeros((omega_dt.size, p, q), complex)
+    for k in range(N - 1, -1, -1):
+        rho = rhos[k]
+        Dq = _sqrtm_psd(np.eye(q) - rho.T @ rho)
+        Dp = _sqrtm_psd(np.eye(p) - rho @ rho.T)
+        Y = z * S
+        M = np.eye(q) + np.einsum("ij,njk->nik", rho.T, Y)
+        R = np.linalg.solve(M.transpose(0, 2, 1), Y.transpose(0, 2, 1)).transpose(0, 2, 1)   # Y M^-1
+        S = rho + np.einsum("ij,njk,kl->nil", Dp, R, Dq)
+    return S
+
+
 # --------------------------------------------------------------------------------------------------- results
 @dataclass(frozen=True)
 class ConsistencyCertificate:
-    """A causal LTI perturbation and a noise sequence that reproduce the data exactly.
+    """Markov parameters and a noise sequence that reproduce the data, with a certified Toeplitz-norm bound.
+
+    What it proves: the first ``N`` Markov parameters ``h_0..h_{N-1}`` (``markov[:N]``) and the noise ``d``
+    reproduce the record, and ``||T_N(h)||_2 <= gamma`` for their ``N x N`` block lower-triangular Toeplitz
+    matrix.  By the Caratheodory-Fejer theorem a causal LTI ``Delta`` with ``||Delta||_inf <= gamma`` and these
+    first ``N`` Markov parameters therefore exists (docs/method.md §10.1).  It is not that ``Delta``: the stored
+    sequence read as an FIR filter (:meth:`fir_peak_gain`) generally has a larger peak gain, because the tail only
+    serves the circulant bound of the norm.
 
     Attributes
     ----------
     markov : ndarray, shape (n_markov, n_out, n_in)
-        Markov parameters of ``Delta`` (scaled by the weight shape ``W``, i.e. ``Delta`` itself); entries from
-        ``N`` on are the tail that certifies the norm (the Toeplitz section uses the first ``N``).
+        ``h`` (scaled by the weight shape ``W``): the first ``N`` act on the record; entries from ``N`` on are the
+        tail that certifies the norm bound through the block-circulant embedding.
     noise : ndarray, shape (N, n_y)
         ``d = y - G u - (model part of Delta)``; ``||d||_2 = noise_norm <= noise_bound``.
     gamma : float
-        Certified ``||T_h||_2 <= gamma`` (block-circulant bound, exact up to rounding).
+        Certified ``||T_N(h)||_2 <= gamma`` (block-circulant bound, exact up to rounding): the level at which an
+        extension with ``||Delta||_inf <= gamma`` exists.
     """
 
     markov: np.ndarray
@@ -294,10 +401,90 @@ class ConsistencyCertificate:
     residual: float  # ||v - Z h - d - free_response|| (rounding only)
     free_response: np.ndarray | None = None   # (N, n_y) the model's free response from an estimated initial state
 
+    def extension(self, dt=True, n_freq: int | None = None) -> "CertifiedExtension":
+        """Construct the ``Delta`` whose existence the certificate proves: the central extension of the first
+        ``N`` Markov parameters at the level ``gamma`` (matrix Schur algorithm; docs/method.md §10.1), verified
+        (its first ``N`` Markov parameters against ``markov[:N]``, its peak gain on *n_freq* frequencies,
+        default ``16 N``).  *dt* is the sample time of the state space [s] (``True``: unspecified).  Cost: ``N``
+        triangular solves of size up to ``N n_in`` (about 2 s for a 2x2 record of 400 samples) and an
+        ``(N - 1) n_out`` state space.
+
+        Raises ``ValueError`` when a Schur parameter is not a strict contraction (possible only when ``gamma``
+        equals the Toeplitz norm to rounding)."""
+        N = self.noise.shape[0]
+        h = np.asarray(self.markov[:N], float)
+        if self.gamma <= 0:
+            raise ValueError("the certificate has gamma = 0 (Delta = 0): there is nothing to extend")
+        rhos = _schur_parameters(h / self.gamma)
+        delta = _lattice(rhos, self.gamma, dt)
+        nf = 16 * N if n_freq is None else check_int("n_freq", n_freq, minimum=2)
+        resp = _lattice_response(rhos, np.linspace(0.0, 2 * np.pi, nf, endpoint=False))
+        peak = float(self.gamma * np.max(_block_sigmas(resp)[:, 0]))
+        mk = np.empty_like(h)
+        A, B, C = np.asarray(delta.A), np.asarray(delta.B), np.asarray(delta.C)
+        mk[0] = np.asarray(delta.D)
+        x = B.copy()
+        for k in range(1, N):
+            mk[k] = C @ x
+            x = A @ x
+        err = float(np.max(np.abs(mk - h)) / max(float(np.max(np.abs(h))), 1e-300))
+        return CertifiedExtension(delta=delta, gamma=float(self.gamma), peak_gain=peak, markov_error=err,
+                                  schur_max=float(max(np.linalg.norm(r, 2) for r in rhos)), n_markov=N, n_freq=nf)
+
+    def fir_peak_gain(self, n_freq: int | None = None) -> float:
+        """Peak gain ``max_omega sigma_max(sum_k h_k e^{-j omega k})`` of the stored sequence read as an FIR filter,
+        on ``n_freq`` equally spaced frequencies (default 16 times its length): what the sequence is as a filter,
+        which is not the certified extension (class documentation)."""
+        L = self.markov.shape[0]
+        n = 16 * L if n_freq is None else check_int("n_freq", n_freq, minimum=L)
+        return float(np.max(_block_sigmas(scipy.fft.fft(self.markov, n, axis=0))[:, 0]))
+
     def summary(self) -> str:
-        return (f"consistent: causal LTI Delta with ||T_h||_2 <= {self.gamma:.6g} ({self.markov.shape[0]} Markov "
-                f"parameters) and noise ||d||_2 = {self.noise_norm:.6g} <= {self.noise_bound:.6g} reproduce the "
-                f"data (residual {self.residual:.2e})")
+        return (f"consistent: the first Markov parameters h (of {self.markov.shape[0]} stored) with Toeplitz norm "
+                f"||T_N(h)||_2 <= {self.gamma:.6g} and noise ||d||_2 = {self.noise_norm:.6g} <= "
+                f"{self.noise_bound:.6g} reproduce the data (residual {self.residual:.2e}); by Caratheodory-Fejer a "
+                f"causal LTI Delta with ||Delta||_inf <= {self.gamma:.6g} and these Markov parameters exists")
+
+
+@dataclass(frozen=True)
+class CertifiedExtension:
+    """A causal LTI ``Delta`` built from a :class:`ConsistencyCertificate`: its first ``N`` Markov parameters are
+    the certificate's, and ``||Delta||_inf <= gamma`` (the central Caratheodory-Fejer extension, docs/method.md
+    §10.1).
+
+    Attributes
+    ----------
+    delta : control.StateSpace
+        Discrete-time, order ``(N - 1) n_out``: a chain of lossless lattice sections (the matrix Schur algorithm)
+        terminated by zero, so its norm is at most ``gamma`` for any Schur parameters of norm < 1.
+    gamma : float
+        The level of the construction (the certificate's ``gamma``).
+    peak_gain : float
+        ``max sigma_max(Delta(e^{j omega}))`` over *n_freq* equally spaced frequencies, evaluated by the section
+        recursion (a check of the bound, which holds by construction).
+    markov_error : float
+        ``max_k |Delta_k - h_k|`` over the first ``N`` Markov parameters, relative to ``max |h_k|``.
+    schur_max : float
+        The largest norm of the Schur parameters (below 1; near 1 the level is near the smallest possible).
+    """
+
+    delta: object
+    gamma: float
+    peak_gain: float
+    markov_error: float
+    schur_max: float
+    n_markov: int
+    n_freq: int
+
+    @property
+    def verified(self) -> bool:
+        """``peak_gain <= gamma`` (to rounding) and the Markov parameters agree to 1e-8."""
+        return bool(self.peak_gain <= self.gamma * (1 + 1e-9) and self.markov_error <= 1e-8)
+
+    def summary(self) -> str:
+        return (f"central extension: order {self.delta.nstates}, ||Delta||_inf <= {self.gamma:.6g} by construction "
+                f"(peak {self.peak_gain:.6g} on {self.n_freq} frequencies), first {self.n_markov} Markov parameters "
+                f"reproduced to {self.markov_error:.1e} (relative); largest Schur parameter {self.schur_max:.6f}")
 
 
 @dataclass(frozen=True)
@@ -376,7 +563,8 @@ class InvalidationResult:
                  f"  noise bound ||d||_2 <= {self.noise_bound:.6g}"
                  + (" (estimated from the residual's first differences)" if self.noise_bound_estimated else ""),
                  f"  initial state: {'estimated' if self.x0 == 'estimated' else 'at rest'}",
-                 f"  gamma_min = {self.gamma_min:.6g}  (certified: a causal LTI Delta reproduces the data)",
+                 f"  gamma_min = {self.gamma_min:.6g}  (certified: Markov parameters with Toeplitz norm <= gamma_min "
+                 "reproduce the data, so a causal LTI Delta with ||Delta||_inf <= gamma_min exists)",
                  f"  lower bound {self.gamma_lower:.6g}  (certified: smaller levels are invalidated); "
                  f"relative gap {self.gap:.2e}",
                  f"  solver: ADMM on the block-circulant embedding, K = {self.n_fft}, {self.iterations} iterations,"

@@ -9,7 +9,9 @@ combination ``l_Delta`` and a stable minimum-phase rational cover of it.  The me
   with the estimated noise bound) is made an envelope that does not fall with frequency (a dip between DFT bins is
   not a frequency where the model is good) and is capped at 10 ("no model"); a rational shape ``W_m`` is fitted
   over it, and the certified ``gamma_min`` of the time-domain invalidation with that shape
-  (:func:`sysid.invalidate`, ``weight=W_m``) scales it: ``l_m = max(envelope, gamma_min |W_m|)``.  This is the
+  (:func:`sysid.invalidate`, ``weight=W_m``) scales it: ``l_m = max(envelope, gamma_min |W_m|)`` inside the
+  informed band (:func:`informed_band`; outside it the data say nothing and ``l_m`` is the envelope, held or
+  grown by the ``uninformed`` rule, a stated assumption carried in ``informed_band``).  This is the
   column reproduction's construction (docs/method.md §10.3, §14); ``gamma_min <= 1`` says the record does not
   invalidate the model with uncertainty ``|W_m|``;
 * ``"constant"``: the certified ``gamma_min`` with a constant shape at every frequency (one number: the worst
@@ -29,11 +31,30 @@ from ._data import IOData, as_experiments
 from ._lti import freqresp, pole_rates
 from ._util import check_choice, check_int, check_positive
 
-__all__ = ["uncertainty_weight", "UncertaintyWeight", "weight_grid"]
+__all__ = ["uncertainty_weight", "UncertaintyWeight", "weight_grid", "informed_band"]
 
 _METHODS = ("shaped", "constant", "bands", "smith-doyle")
 _CAP = 10.0            # the data bound is capped here: "no model"
 _FLOOR = 1e-3          # the cover is fitted to at least this fraction of the bound's peak
+_LOW_CEILING = 0.9     # below the informed band l_m grows as 1/omega up to this level (integral action stays
+                       # admissible: a bound >= 1 at DC would rule it out)
+_UNINFORMED = ("grow", "hold")
+
+
+def informed_band(data: IOData, bounds=None) -> tuple[float, float]:
+    """The band ``(omega_lo, omega_hi)`` [rad/s] where a record carries information about the model error: from
+    the higher of its lowest DFT frequency ``2 pi / (N dt)`` and the lowest frequency where *bounds* (a
+    :class:`sysid.FrequencyBounds`) is informed (not NaN), to the lower of the Nyquist frequency ``pi / dt`` and
+    the highest informed frequency.  A record that was highpass-filtered carries little information below the
+    filter's corner as well: pass the band explicitly then (``docs/method.md`` §11.3)."""
+    dt = float(data.dt)
+    lo, hi = 2 * math.pi / (data.n_samples * dt), math.pi / dt
+    if bounds is not None:
+        ok = np.isfinite(np.asarray(bounds.bound, float).reshape(len(bounds.omega), -1)).all(axis=1)
+        if ok.any():
+            w_ok = np.asarray(bounds.omega, float)[ok]
+            lo, hi = max(lo, float(w_ok.min())), min(hi, float(w_ok.max()))
+    return lo, hi
 
 
 def weight_grid(model, data: IOData, n_omega: int = 200, omega_min: float | None = None,
@@ -79,6 +100,13 @@ class UncertaintyWeight:
         The cover's fit (order, over-bound).
     n_samples : int
         Samples of the time-domain invalidation.
+    informed_band : (float, float) or None
+        ``(omega_lo, omega_hi)`` [rad/s], where the record carries information (:func:`informed_band`).
+        Outside it ``l_m`` is not a data-based bound: it holds the band-edge value below the band with
+        ``uninformed="hold"`` (default), or grows as ``1/omega`` (up to 0.9) with ``"grow"``.  A design should treat the weight
+        outside this band as a stated assumption (``docs/weight-files.md``, provenance ``informed_band_rad_s``).
+    uninformed : str
+        ``"grow"`` or ``"hold"``.
     notes : list of str
     """
 
@@ -95,6 +123,8 @@ class UncertaintyWeight:
     fit: object
     n_samples: int
     delay_max: float | None = None
+    informed_band: tuple | None = None
+    uninformed: str = "hold"
     notes: list = field(default_factory=list)
 
     @property
@@ -109,7 +139,9 @@ class UncertaintyWeight:
                 "gamma_min": None if inv is None else float(inv.gamma_min),
                 "gamma_lower": None if inv is None else float(inv.gamma_lower),
                 "initial_state": None if inv is None else inv.x0, "delay_max_s": self.delay_max,
-                "order": int(self.fit.order), "overbound": float(self.fit.overbound)}
+                "order": int(self.fit.order), "overbound": float(self.fit.overbound),
+                "informed_band_rad_s": None if self.informed_band is None else [float(x) for x in self.informed_band],
+                "uninformed": self.uninformed}
 
     def summary(self) -> str:
         mag = np.abs(_resp(self.weight, self.omega))
@@ -121,6 +153,12 @@ class UncertaintyWeight:
             inv = self.invalidation
             lines.append(f"  gamma_min = {inv.gamma_min:.4g} (certified; lower bound {inv.gamma_lower:.4g}) on "
                          f"{self.n_samples} samples" + (", with the shape W_m" if self.shape is not None else ""))
+        if self.informed_band is not None:
+            lo, hi = self.informed_band
+            lines.append(f"  informed band {lo:.3g}..{hi:.3g} rad/s; outside it l_m "
+                         + ("grows as 1/omega (up to 0.9) below the band: a stated assumption, not data"
+                            if self.uninformed == "grow" else "holds the band-edge value: a stated assumption, "
+                                                             "not data"))
         lines.append("  " + self.fit.summary().replace("\n", "\n  "))
         if below.size:
             lines.append(f"  |W| < 1 from {below.min():.3g} to {below.max():.3g} rad/s (the band a robust "
@@ -177,7 +215,7 @@ def uncertainty_weight(model, data, *, delay_max: float | None = None, method: s
                        noise_bound="estimate", noise_rel: float | None = None, x0: str = "auto",
                        rule: str = "product", order: int = 3,
                        omega=None, max_samples: int = 2000, tol: float = 1e-3, max_iter: int = 20000,
-                       progress=None) -> UncertaintyWeight:
+                       informed=None, uninformed: str = "hold", progress=None) -> UncertaintyWeight:
     """Output-multiplicative uncertainty weight ``l_Delta(s)`` of *model* from the record *data* (module
     documentation; the paper's section 4.4).
 
@@ -211,6 +249,16 @@ def uncertainty_weight(model, data, *, delay_max: float | None = None, method: s
         Relative tolerance and iteration limit of the invalidation solver (:func:`sysid.invalidate`; the default
         1e-3 here, as in the column reproduction, puts ``gamma_min`` within about 0.1 % of the converged value on
         the all-pass case of docs/method.md §10.2 at a fraction of the time).
+    informed : (float, float), optional
+        The band [rad/s] where the record carries information; default :func:`informed_band` of the record and
+        the frequency-domain bound (give it for a highpass-filtered record: its lower edge is the filter's
+        corner).
+    uninformed : {"hold", "grow"}
+        ``l_m`` below the informed band (methods ``"shaped"``, ``"bands"``, ``"smith-doyle"``): ``"hold"``
+        (default) keeps the band-edge value; ``"grow"`` raises it as ``l_m(omega_lo) omega_lo / omega``, up to
+        0.9.  Either way it is an assumption, not data: ``informed_band``, the summary and the provenance of a
+        saved weight say where the data end.  With ``"shaped"`` the certified ``gamma_min |W_m|`` enters ``l_m``
+        inside the informed band only.
     progress : callable, optional
         Called with a line of text before each step that can take time (e.g. ``print``).
 
@@ -226,6 +274,7 @@ def uncertainty_weight(model, data, *, delay_max: float | None = None, method: s
 
     check_choice("method", method, _METHODS)
     check_choice("rule", rule, ("product", "sum"))
+    check_choice("uninformed", uninformed, _UNINFORMED)
     import control
 
     if not isinstance(model, control.LTI) and isinstance(getattr(model, "model", None), control.LTI):
@@ -264,19 +313,24 @@ def uncertainty_weight(model, data, *, delay_max: float | None = None, method: s
         n_nan = int(np.sum(np.isnan(fb.bound)))
         if n_nan:
             notes.append(f"{n_nan} frequencies outside the record's band hold the nearest bound")
+    band = None
+    if fb is not None:
+        band = informed_band(inv_data, fb) if informed is None else _band_arg(informed)
     if method == "shaped":
-        env = _envelope(w, fb.bound)
+        env = _grow(w, _envelope(w, fb.bound), band, uninformed)
         sh, _, _ = _cover(w, env, order)
         shape = sh.weight
         say(f"time-domain invalidation of {inv_data.n_samples} samples with the shape W_m ...")
         inv = invalidate(model, inv_data, weight=shape, noise_bound=alpha, x0=x0, tol=tol, max_iter=max_iter)
-        l_m = np.maximum(env, inv.gamma_min * np.abs(_resp(shape, w)))
+        # the invalidation speaks for the informed band only: outside it the shape W_m is an artefact of the fit
+        inside = (w >= band[0]) & (w <= band[1])
+        l_m = np.where(inside, np.maximum(env, inv.gamma_min * np.abs(_resp(shape, w))), env)
     elif method == "constant":
         say(f"time-domain invalidation of {inv_data.n_samples} samples ...")
         inv = invalidate(model, inv_data, noise_bound=alpha, x0=x0, tol=tol, max_iter=max_iter)
         l_m = np.full(w.size, inv.gamma_min)
     else:
-        l_m = fill_uninformed(w, fb.bound)
+        l_m = _grow(w, fill_uninformed(w, fb.bound), band, uninformed)
     if inv is not None:
         notes += list(inv.notes)
     parts = {"l_m": l_m}
@@ -293,4 +347,25 @@ def uncertainty_weight(model, data, *, delay_max: float | None = None, method: s
         notes.append(f"{n_floor} frequencies below 1e-3 of the bound's peak were raised to {floor:.3g} for the cover")
     return UncertaintyWeight(weight=fit.weight, omega=w, parts=parts, method=method, rule=rule, noise_bound=alpha,
                              noise_bound_source=source, invalidation=inv, bounds=fb, shape=shape, fit=fit,
-                             n_samples=inv_data.n_samples, delay_max=delay_max, notes=notes)
+                             n_samples=inv_data.n_samples, delay_max=delay_max, informed_band=band,
+                             uninformed=uninformed, notes=notes)
+
+
+def _band_arg(informed):
+    try:
+        lo, hi = (float(x) for x in informed)
+    except (TypeError, ValueError):
+        raise TypeError(f"informed must be a pair (omega_lo, omega_hi) in rad/s, got {informed!r}") from None
+    if not 0 < lo < hi:
+        raise ValueError(f"informed must satisfy 0 < omega_lo < omega_hi, got ({lo!r}, {hi!r})")
+    return lo, hi
+
+
+def _grow(omega, l_m, band, uninformed):
+    """``l_m`` raised as ``1/omega`` below the informed band, up to 0.9 (``uninformed="grow"``)."""
+    if band is None or uninformed == "hold" or not np.any(omega < band[0]):
+        return l_m
+    from ._weights import fill_uninformed
+
+    return fill_uninformed(omega, l_m, informed=(band[0], max(band[1], float(np.max(omega)) * 2)), growth=1.0,
+                           ceiling=_LOW_CEILING)

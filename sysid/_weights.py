@@ -7,12 +7,14 @@
 * :func:`fit_weight` fits a stable, minimum-phase rational ``W(s)`` with ``|W(j omega_i)| >= l_i`` at every sample
   and the smallest worst-case over-bound ``max_i |W(j omega_i)| / l_i - 1`` it can find (a log-Chebyshev fit, the
   job of MATLAB's ``ucover``/``fitmagfrd``).  Where ``ucover`` fits ``|W|^2`` by an LP and then takes a spectral
-  factor, this fit parametrises ``W`` directly by its real negative zeros and poles,
-  ``W(s) = k prod_i (1 + s/z_i) / (1 + s/p_i)``, ``z_i, p_i > 0``: the weight is stable and minimum-phase by
-  construction, the log-magnitude is a smooth function of ``log z, log p`` (no ill-conditioned polynomial
+  factor, this fit parametrises ``W`` directly by factors with left half-plane roots, real ``(1 + s/z_i)`` and
+  second-order sections ``1 + 2 zeta s/omega_0 + s^2/omega_0^2`` (complex pairs): the weight is stable and
+  minimum-phase by construction, the log-magnitude is a smooth function of ``log z, log omega_0, log zeta`` (no
+  ill-conditioned polynomial
   coefficients over twelve decades of frequency), and the minimax problem is solved by a sequential linear
   programme with a trust region (HiGHS through :func:`scipy.optimize.linprog`) from several starts.  The cover
-  is then enforced exactly on the samples by the gain ``k``.
+  is then enforced exactly on the samples by the gain ``k``.  A bound with one column per channel gives a
+  diagonal weight, each element fitted on its own column.
 * :func:`save_weight` writes JSON (format ``"sysid.weight/1"``: zpk, tf, state space and the sampled magnitude),
   MATLAB ``.mat`` (``num, den, Ts`` for ``tf(num, den, Ts)`` and ``A, B, C, D`` for ``ss(A, B, C, D, Ts)``) or
   CSV of ``|l(j omega)|``, each with the weight's metadata: sample time, units, the plant channels it applies
@@ -51,7 +53,7 @@ __all__ = ["combine_uncertainty", "fill_uninformed", "fit_weight", "WeightFit", 
 WEIGHT_FORMAT = "sysid.weight/1"
 
 # --------------------------------------------------------------------------------------------------- bounds
-def fill_uninformed(omega, bound) -> np.ndarray:
+def fill_uninformed(omega, bound, *, informed=None, growth: float = 0.0, ceiling: float | None = None) -> np.ndarray:
     """Fill the NaN samples of a sampled bound from its informed neighbours, in ``log omega``.
 
     ``frequency_bounds(...).bound`` is NaN where the record carries no information (e.g. below its lowest DFT
@@ -67,6 +69,17 @@ def fill_uninformed(omega, bound) -> np.ndarray:
     bound : array_like, shape (n,) or (n, ...)
         Sampled bound, NaN where uninformed; a multi-dimensional bound (frequency first) is filled element by
         element.
+    informed : (float, float), optional
+        The band ``(omega_lo, omega_hi)`` [rad/s] where the record carries information (e.g.
+        ``UncertaintyWeight.informed_band``).  Outside it the bound is not data-based, and with *growth* > 0 it
+        grows away from the band.
+    growth : float, default 0
+        Outside *informed*, the bound is raised to at least ``b(omega_lo) (omega_lo / omega) ** growth`` below the
+        band and ``b(omega_hi) (omega / omega_hi) ** growth`` above it (``growth = 1``: 20 dB per decade).  0
+        holds the band-edge value (the behaviour without *informed*).
+    ceiling : float, optional
+        Largest value the growth reaches (e.g. 0.9 below the band keeps integral action admissible); samples
+        already above it are kept.
 
     Returns
     -------
@@ -107,7 +120,35 @@ def fill_uninformed(omega, bound) -> np.ndarray:
             continue
         col[~ok] = np.interp(logw[~ok], logw[ok], col[ok])
         flat[order, c] = col
+    if informed is not None and growth:
+        flat = _grow_outside(w, flat, informed, growth, ceiling)
     return flat.reshape(b.shape)
+
+
+def _grow_outside(w, flat, informed, growth, ceiling):
+    """Raise the columns of *flat* ``(n, k)`` outside the band *informed* by a power law from its edges."""
+    try:
+        lo, hi = (float(x) for x in informed)
+    except (TypeError, ValueError):
+        raise TypeError(f"informed must be a pair (omega_lo, omega_hi) in rad/s, got {describe(informed)}") from None
+    if not 0 < lo < hi:
+        raise ValueError(f"informed must satisfy 0 < omega_lo < omega_hi, got ({lo!r}, {hi!r})")
+    if not (math.isfinite(growth) and growth >= 0):
+        raise ValueError(f"growth must be a finite number >= 0, got {growth!r}")
+    cap = math.inf if ceiling is None else float(ceiling)
+    if not cap > 0:
+        raise ValueError(f"ceiling must be > 0, got {ceiling!r}")
+    order = np.argsort(w)
+    logw = np.log(w[order])
+    out = flat.copy()
+    for edge, side in ((lo, w < lo), (hi, w > hi)):
+        if not side.any():
+            continue
+        for c in range(flat.shape[1]):
+            at = float(np.interp(math.log(edge), logw, flat[order, c]))
+            ratio = (edge / w[side]) if edge == lo else (w[side] / edge)
+            out[side, c] = np.maximum(flat[side, c], np.minimum(cap, at * ratio ** growth))
+    return out
 
 
 def combine_uncertainty(*bounds, rule: str = "product", omega=None, fill: str | None = None) -> np.ndarray:
@@ -221,50 +262,284 @@ def weight_response(weight, omega) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------------------------------- fit
-def _logmag(theta, logw, n):
-    lz, lp = theta[:n], theta[n:2 * n]
-    return (0.5 * np.sum(np.log1p(np.exp(2 * (logw[:, None] - lz[None, :]))), axis=1)
-            - 0.5 * np.sum(np.log1p(np.exp(2 * (logw[:, None] - lp[None, :]))), axis=1))
+_ZETA = (0.05, 50.0)      # damping range of a second-order section (below 1: a complex pair; above: two real roots)
+
+
+def _sections(theta, logw, spec):
+    """Log-magnitude ``log|W(j omega)/k|`` of the factored weight and its Jacobian in *theta*.
+
+    ``spec = (nrz, nqz, nrp, nqp)``: real zeros, second-order zero sections, real poles, second-order pole
+    sections.  *theta* holds ``log z`` per real factor ``1 + s/z`` and ``(log omega_0, log zeta)`` per section
+    ``1 + 2 zeta s/omega_0 + s^2/omega_0^2``, zeros first.
+    """
+    nrz, nqz, nrp, nqp = spec
+    f = np.zeros(logw.size)
+    J = np.zeros((logw.size, theta.size))
+    k = 0
+    for sign, nr, nq in ((1.0, nrz, nqz), (-1.0, nrp, nqp)):
+        for _ in range(nr):
+            u = logw - theta[k]
+            f += sign * 0.5 * np.logaddexp(0.0, 2 * u)
+            J[:, k] = -sign * 0.5 * (1 + np.tanh(u))
+            k += 1
+        for _ in range(nq):
+            x2 = np.exp(2 * (logw - theta[k]))
+            z2 = np.exp(2 * theta[k + 1])
+            Q = (1 - x2) ** 2 + 4 * z2 * x2
+            f += sign * 0.5 * np.log(Q)
+            J[:, k] = -sign * 0.5 * (-4 * x2 * (1 - x2) + 8 * z2 * x2) / Q
+            J[:, k + 1] = sign * 4 * z2 * x2 / Q
+            k += 2
+    return f, J
+
+
+def _slp(theta0, lw, lm, spec, bounds):
+    """Sequential LP with a trust region on the log-Chebyshev spread ``max r - min r``, ``r = log|W/k| - log l``
+    (HiGHS via :func:`scipy.optimize.linprog`); returns ``(spread, theta)``."""
+    th = np.clip(np.asarray(theta0, float), bounds[:, 0], bounds[:, 1])
+    f, J = _sections(th, lw, spec)
+    r = f - lm
+    val = r.max() - r.min()
+    radius = 1.0
+    m_, nv = lw.size, th.size
+    for _ in range(100):
+        # variables [delta (nv), c, t]; rows: -(r + J d + c) <= 0 ; (r + J d + c) - t <= 0
+        A = np.vstack([np.hstack([-J, -np.ones((m_, 1)), np.zeros((m_, 1))]),
+                       np.hstack([J, np.ones((m_, 1)), -np.ones((m_, 1))])])
+        bvec = np.concatenate([r, -r])
+        bnds = [(max(-radius, lo_ - t_), min(radius, hi_ - t_)) for t_, (lo_, hi_) in zip(th, bounds)]
+        res = scipy.optimize.linprog(np.r_[np.zeros(nv + 1), 1.0], A_ub=A, b_ub=bvec,
+                                     bounds=bnds + [(None, None), (0, None)], method="highs")
+        if res.status != 0:
+            break
+        cand = th + res.x[:nv]
+        fc, Jc = _sections(cand, lw, spec)
+        rc = fc - lm
+        vc = rc.max() - rc.min()
+        pred = val - res.x[-1]
+        if vc < val - 1e-12:
+            if (val - vc) / max(pred, 1e-300) > 0.75:
+                radius = min(2 * radius, 4.0)
+            th, r, val, J = cand, rc, vc, Jc
+        else:
+            radius /= 4
+        if radius < 1e-7 or pred < 1e-10:
+            break
+    return val, th
+
+
+def _pair_up(logs, leftover):
+    """Real corners (sorted logs) -> ``[real..., (log omega_0, log zeta)...]`` with the same factors: neighbours
+    are paired, ``(1 + s/a)(1 + s/b) = 1 + 2 zeta s/omega_0 + s^2/omega_0^2`` with ``omega_0 = sqrt(ab)`` and
+    ``zeta = cosh(log(b/a)/2)``; with an odd count, the smallest (*leftover* 0) or largest (-1) stays real."""
+    logs = list(np.sort(logs))
+    real = [logs.pop(leftover)] if len(logs) % 2 else []
+    quad = []
+    for a, b in zip(logs[0::2], logs[1::2]):
+        quad += [0.5 * (a + b), math.log(math.cosh(0.5 * (b - a)))]
+    return real + quad
+
+
+def _roots(theta, spec):
+    """Zeros and poles [rad/s, s-plane] of the factored weight."""
+    nrz, nqz, nrp, nqp = spec
+    out, k = [], 0
+    for nr, nq in ((nrz, nqz), (nrp, nqp)):
+        r = []
+        for _ in range(nr):
+            r.append(complex(-math.exp(theta[k])))
+            k += 1
+        for _ in range(nq):
+            w0, zeta = math.exp(theta[k]), math.exp(theta[k + 1])
+            disc = np.sqrt(complex(zeta * zeta - 1.0))
+            r += [w0 * (-zeta + disc), w0 * (-zeta - disc)]
+            k += 2
+        out.append(np.array(r, complex))
+    return out
+
+
+def _from_roots(gain, roots):
+    """Real polynomial ``gain * prod (1 - s/r)`` (``gain`` = its value at s = 0)."""
+    poly = np.array([1.0])
+    for r in roots:
+        poly = np.polymul(poly, [-1.0 / r, 1.0])
+    return gain * np.real(poly)
+
+
+def _cancel(z, p, tol=1e-6):
+    """Drop zero/pole pairs that coincide (relative distance < tol): the fit did not need them."""
+    zs, ps = list(z), list(p)
+    for zi in list(zs):
+        close = [pj for pj in ps if abs(zi - pj) < tol * abs(pj)]
+        if close:
+            zs.remove(zi)
+            ps.remove(close[0])
+    return np.array(zs, complex), np.array(ps, complex)
+
+
+def _side(centres, n, zeta):
+    """Start values of one side (zeros or poles): ``n % 2`` real corners, then sections of damping *zeta*."""
+    return list(centres[:n % 2]) + [v for c in centres[n % 2:] for v in (c, math.log(zeta))]
+
+
+def _specs(n, complex_pairs):
+    """The factorisations tried at order n: all real, and (n >= 2) second-order sections with one real factor
+    left for an odd order."""
+    out = [(n, 0, n, 0)]
+    if complex_pairs and n >= 2:
+        out.append((n % 2, n // 2, n % 2, n // 2))
+    return out
+
+
+def _fit_siso(w, m, n, n_starts, rng, complex_pairs):
+    """The log-Chebyshev fit of one magnitude (sorted frequencies): ``(W, zeros, poles, gain, ratio)``."""
+    logw, logm = np.log(w), np.log(m)
+    lo, hi = logw[0] - 3.0, logw[-1] + 3.0
+    sub = np.unique(np.linspace(0, w.size - 1, min(w.size, 120)).astype(int))
+    spec, theta = (0, 0, 0, 0), np.zeros(0)
+    if n > 0:
+        best = None
+        real, quad = _specs(n, complex_pairs)[0], (_specs(n, complex_pairs) + [None])[1]
+        rb = np.array([(lo, hi)] * (2 * n))
+        starts = []
+        for s in range(n_starts):
+            # zeros and poles interleaved over the grid, shifted per start
+            pos = np.linspace(logw[0], logw[-1], 2 * n + 2)[1:-1] + (s - n_starts / 2) * 0.5 / n_starts
+            starts.append(np.concatenate([pos[0::2], pos[1::2]]))
+            starts.append(np.concatenate([pos[1::2], pos[0::2]]))
+        if rng is not None:
+            gen = np.random.default_rng(rng)
+            starts += [gen.uniform(logw[0], logw[-1], 2 * n) for _ in range(n_starts)]
+        for th0 in starts:                   # every start on a subsample, the best one polished on all samples
+            cand = _slp(th0, logw[sub], logm[sub], real, rb)
+            if best is None or cand[0] < best[0]:
+                best = cand
+        best = min(best, _slp(best[1], logw, logm, real, rb), key=lambda c: c[0]) + (real,)
+        if quad is not None:
+            # second-order sections, from the real fit (neighbouring corners paired) and from damped starts
+            qb = np.array(([(lo, hi)] * (n % 2) + [(lo, hi), tuple(np.log(_ZETA))] * (n // 2)) * 2)
+            qstarts = [np.r_[_pair_up(best[1][:n], e), _pair_up(best[1][n:], e)] for e in (0, -1)]
+            cnt = n % 2 + n // 2
+            pos = np.linspace(logw[0], logw[-1], 2 * cnt + 2)[1:-1]
+            for zeta in (0.3, 0.7):
+                for zc, pc in ((pos[0::2], pos[1::2]), (pos[1::2], pos[0::2])):
+                    qstarts.append(np.r_[[_side(c, n, zeta) for c in (zc, pc)]].reshape(-1))
+            qbest = None
+            for th0 in qstarts:
+                cand = _slp(th0, logw[sub], logm[sub], quad, qb)
+                if qbest is None or cand[0] < qbest[0]:
+                    qbest = cand
+            qbest = min(qbest, _slp(qbest[1], logw, logm, quad, qb), key=lambda c: c[0]) + (quad,)
+            if qbest[0] < best[0]:
+                best = qbest
+        _, theta, spec = best
+    f, _ = _sections(theta, logw, spec)
+    k = float(np.exp(-np.min(f - logm)))
+    z, p = _cancel(*_roots(theta, spec))
+    W = control.tf(_from_roots(k, z), _from_roots(1.0, p))
+    mag = np.abs(freqresp(W, w)[:, 0, 0])
+    ratio = mag / m
+    if ratio.min() < 1.0:  # rounding in the polynomial form: lift the gain to cover exactly
+        W = W * float(1.0 / ratio.min())
+        k /= ratio.min()
+        ratio = np.abs(freqresp(W, w)[:, 0, 0]) / m
+    return W, z, p, k, ratio
 
 
 @dataclass(frozen=True)
 class WeightFit:
-    """Result of :func:`fit_weight`: the weight and how it covers its samples."""
+    """Result of :func:`fit_weight`: the weight and how it covers its samples.
+
+    Attributes
+    ----------
+    weight : control.TransferFunction
+        SISO, or a square diagonal transfer matrix ``diag(w_1, ..., w_c)`` when one bound per channel was fitted.
+    omega : ndarray, shape (n,)
+        The sample frequencies [rad/s].
+    magnitude : ndarray, shape (n,) or (n, c)
+        The bound covered (one column per channel).
+    order : int
+        Number of poles of the weight (the largest over the channels).
+    overbound : float
+        ``max_i |W(j omega_i)| / l_i - 1`` over the samples (and the channels): how far the cover lies above the
+        bound at its worst sample.
+    min_ratio : float
+        ``min_i |W(j omega_i)| / l_i``; at least 1 (the cover is enforced on the samples).
+    zeros, poles : ndarray
+        Zeros and poles of the weight [rad/s, s-plane], all with negative real part (complex pairs allowed); for
+        a diagonal weight, one array per channel.
+    gain : float
+        ``W(0)`` (per channel: a tuple).
+    channels : tuple of WeightFit
+        The per-channel fits of a diagonal weight (empty for a SISO fit).
+    """
 
     weight: control.TransferFunction
     omega: np.ndarray
     magnitude: np.ndarray
     order: int
-    overbound: float          # max_i |W|/l_i - 1 (on the samples)
-    min_ratio: float          # min_i |W|/l_i  (>= 1: covers)
+    overbound: float
+    min_ratio: float
     zeros: np.ndarray = field(repr=False)
     poles: np.ndarray = field(repr=False)
     gain: float = 1.0
+    channels: tuple = field(default=(), repr=False)
 
     @property
     def covers(self) -> bool:
         return self.min_ratio >= 1.0 - 1e-12
 
+    @property
+    def ratio(self) -> np.ndarray:
+        """``|W(j omega_i)| / l_i`` per sample (and channel)."""
+        return self._mag() / self.magnitude
+
+    def _mag(self):
+        mag = weight_response(self.weight, self.omega)
+        if self.magnitude.ndim == 1:
+            return mag[:, 0, 0]
+        return np.stack([mag[:, c, c] for c in range(mag.shape[1])], axis=1)
+
     def summary(self) -> str:
+        if self.channels:
+            head = (f"diagonal weight of {len(self.channels)} channels fitted on {self.omega.size} samples: covers = "
+                    f"{self.covers}, over-bound {100 * self.overbound:.2f} % (worst channel)")
+            return "\n".join([head] + [f"  channel {c + 1}: " + f.summary().replace("\n", "\n  ")
+                                       for c, f in enumerate(self.channels)])
+
+        def roots(r):
+            return ", ".join(f"{x.real:.6g}" if abs(x.imag) < 1e-12 * abs(x) else f"{x.real:.6g}{x.imag:+.6g}j"
+                             for x in r) or "none"
+
         return (f"weight of order {self.order} fitted on {self.omega.size} samples "
                 f"({self.omega.min():.3g}..{self.omega.max():.3g} rad/s): covers = {self.covers} "
-                f"(min ratio {self.min_ratio:.6f}), over-bound {100 * self.overbound:.2f} %\n"
-                f"  W(s) = {self.gain:.6g} * prod (1 + s/z)/(1 + s/p), z = {np.round(self.zeros, 12).tolist()}, "
-                f"p = {np.round(self.poles, 12).tolist()}")
+                f"(min ratio {self.min_ratio:.6f}), over-bound {100 * self.overbound:.2f} % "
+                f"(max |W|/l - 1 on the samples)\n"
+                f"  W(0) = {self.gain:.6g}, zeros [rad/s]: {roots(self.zeros)}; poles [rad/s]: {roots(self.poles)}")
 
     def to_dataframe(self) -> pd.DataFrame:
-        mag = weight_response(self.weight, self.omega)[:, 0, 0]
-        return pd.DataFrame({"omega": self.omega, "bound": self.magnitude, "weight": mag,
-                             "ratio": mag / self.magnitude})
+        mag = self._mag()
+        if self.magnitude.ndim == 1:
+            return pd.DataFrame({"omega": self.omega, "bound": self.magnitude, "weight": mag,
+                                 "ratio": mag / self.magnitude})
+        cols = {"omega": self.omega}
+        for c in range(mag.shape[1]):
+            cols.update({f"bound_{c + 1}": self.magnitude[:, c], f"weight_{c + 1}": mag[:, c],
+                         f"ratio_{c + 1}": mag[:, c] / self.magnitude[:, c]})
+        return pd.DataFrame(cols)
 
     def plot(self, ax=None):
         import matplotlib.pyplot as plt
 
         if ax is None:
             _, ax = plt.subplots()
-        mag = weight_response(self.weight, self.omega)[:, 0, 0]
-        lines = ax.loglog(self.omega, self.magnitude, ".", ms=3, label="samples")
-        lines += ax.loglog(self.omega, mag, "-", label=f"|W(jw)|, order {self.order}")
+        mag = self._mag().reshape(self.omega.size, -1)
+        bound = self.magnitude.reshape(self.omega.size, -1)
+        lines = []
+        for c in range(mag.shape[1]):
+            tag = "" if mag.shape[1] == 1 else f" {c + 1}"
+            lines += ax.loglog(self.omega, bound[:, c], ".", ms=3, label=f"samples{tag}")
+            lines += ax.loglog(self.omega, mag[:, c], "-", label=f"|W{tag}(jw)|, order {self.order}")
         ax.set_xlabel("frequency [rad/s]")
         ax.set_ylabel("magnitude [abs]")
         ax.grid(True, which="both", alpha=0.3)
@@ -272,37 +547,53 @@ class WeightFit:
         return lines
 
 
-def fit_weight(omega, magnitude, order: int = 2, *, n_starts: int = 4, rng=None) -> WeightFit:
+def fit_weight(omega, magnitude, order: int = 2, *, n_starts: int = 4, rng=None,
+               complex_pairs: bool = True) -> WeightFit:
     """Stable, minimum-phase rational weight whose magnitude covers *magnitude* at every *omega*.
 
     Parameters
     ----------
     omega : array_like, shape (n,)
         Frequencies [rad/s], > 0.
-    magnitude : array_like, shape (n,)
-        Bound to cover, > 0 (e.g. a combined ``l_Delta``).
+    magnitude : array_like, shape (n,) or (n, c)
+        Bound to cover, > 0 (e.g. a combined ``l_Delta``).  With *c* columns (one bound per channel), each column
+        is fitted on its own and the result is the diagonal weight ``diag(w_1, ..., w_c)`` (the ``"diagonal"``
+        form of a weight file).
     order : int
-        Number of (real) poles and zeros, 0..8.
+        Number of poles (and zeros) of each weight, 0..8.
     n_starts : int
         Shifts of the deterministic log-spaced starts; each shift gives two starts (zeros first or poles first),
         plus *n_starts* *rng*-drawn ones when *rng* is given.
+    complex_pairs : bool, default True
+        Also try second-order sections ``1 + 2 zeta s/omega_0 + s^2/omega_0^2`` (complex pole and zero pairs,
+        ``0.05 <= zeta``; ``zeta > 1`` is two real roots), started from the real fit with neighbouring corners
+        paired and from damped log-spaced starts; the better of the two fits is returned.  ``False``: real poles
+        and zeros only.
 
     Returns
     -------
     WeightFit
-        ``weight`` (continuous ``TransferFunction``), ``overbound`` = ``max |W|/l - 1`` on the samples,
-        ``min_ratio`` = 1 (cover enforced on the samples).
+        ``weight`` (continuous ``TransferFunction``), ``overbound`` = ``max_i |W(j omega_i)|/l_i - 1`` on the
+        samples (worst channel), ``min_ratio`` >= 1 (cover enforced on the samples), ``ratio`` per sample.
 
     Notes
     -----
-    Log-Chebyshev criterion: minimise ``max_i log(|W_i|/l_i) - min_i log(|W_i|/l_i)`` over ``log z, log p``; the
-    gain then sets the minimum ratio to one.  See the module docstring for why the factored form replaces
-    ``ucover``'s LP on ``|W|^2`` plus spectral factorisation.
+    Log-Chebyshev criterion: minimise ``max_i log(|W_i|/l_i) - min_i log(|W_i|/l_i)`` over the logarithms of the
+    corner frequencies (and dampings); the gain then sets the minimum ratio to one, so the reported over-bound is
+    ``exp(spread) - 1``.  Every factor has its roots in the open left half-plane for any parameter value, so the
+    weight is stable and minimum-phase by construction.  See the module docstring for why the factored form
+    replaces ``ucover``'s LP on ``|W|^2`` plus spectral factorisation.
     """
     w = check_finite_array("omega", omega, ndim=1)
-    m = check_finite_array("magnitude", magnitude, ndim=1)
-    if w.size != m.size:
-        raise ValueError(f"omega and magnitude must have equal length, got {w.size} and {m.size}")
+    try:
+        m = np.array(magnitude, dtype=float)
+    except (TypeError, ValueError):
+        raise TypeError(f"magnitude must be numeric, got {describe(magnitude)}") from None
+    if m.ndim not in (1, 2):
+        raise ValueError(f"magnitude must have shape (n,) or (n, channels), got shape {m.shape}")
+    m = check_finite_array("magnitude", m)
+    if w.size != m.shape[0]:
+        raise ValueError(f"omega and magnitude must have equal length, got {w.size} and {m.shape[0]}")
     if w.size < 2:
         raise ValueError("fit_weight needs at least 2 samples")
     if np.any(w <= 0):
@@ -313,106 +604,24 @@ def fit_weight(omega, magnitude, order: int = 2, *, n_starts: int = 4, rng=None)
     if order > 8:
         raise ValueError(f"order must be <= 8, got {order}")
     n_starts = check_int("n_starts", n_starts, minimum=1)
+    if not isinstance(complex_pairs, (bool, np.bool_)):
+        raise TypeError(f"complex_pairs must be True or False, got {describe(complex_pairs)}")
+    if m.ndim == 2 and m.shape[1] > 1:
+        fits = [fit_weight(w, m[:, c], order, n_starts=n_starts, rng=rng, complex_pairs=complex_pairs)
+                for c in range(m.shape[1])]
+        nc = len(fits)
+        num = [[fits[i].weight.num[0][0] if i == j else np.array([0.0]) for j in range(nc)] for i in range(nc)]
+        den = [[fits[i].weight.den[0][0] if i == j else np.array([1.0]) for j in range(nc)] for i in range(nc)]
+        return WeightFit(weight=control.tf(num, den, name=f"weight_diag{nc}"), omega=w.copy(), magnitude=m,
+                         order=max(f.order for f in fits), overbound=max(f.overbound for f in fits),
+                         min_ratio=min(f.min_ratio for f in fits), zeros=[f.zeros for f in fits],
+                         poles=[f.poles for f in fits], gain=tuple(f.gain for f in fits), channels=tuple(fits))
+    m = m.reshape(-1)
     idx = np.argsort(w)
-    w, m = w[idx], m[idx]
-    logw, logm = np.log(w), np.log(m)
-    n = order
-    lo, hi = logw[0] - 3.0, logw[-1] + 3.0
-
-    def spread(theta):
-        r = _logmag(theta, logw, n) - logm
-        return r.max() - r.min(), r
-
-    best = None
-    if n == 0:
-        theta = np.zeros(0)
-    else:
-        starts = []
-        for s in range(n_starts):
-            # zeros and poles interleaved over the grid, shifted per start
-            pos = np.linspace(logw[0], logw[-1], 2 * n + 2)[1:-1] + (s - n_starts / 2) * 0.5 / n_starts
-            starts.append(np.concatenate([pos[0::2], pos[1::2]]))
-            starts.append(np.concatenate([pos[1::2], pos[0::2]]))
-        if rng is not None:
-            gen = np.random.default_rng(rng)
-            for _ in range(n_starts):
-                starts.append(gen.uniform(logw[0], logw[-1], 2 * n))
-        # every start on a subsample, then the best one polished on all samples
-        sub = np.unique(np.linspace(0, w.size - 1, min(w.size, 120)).astype(int))
-
-        def solve(th0, pts):
-            """Sequential LP with a trust region on the minimax spread (HiGHS via scipy.optimize.linprog)."""
-            lw, lm = logw[pts], logm[pts]
-            th = th0.copy()
-            r = _logmag(th, lw, n) - lm
-            val = r.max() - r.min()
-            radius = 1.0
-            m_ = lw.size
-            for _ in range(100):
-                J = np.hstack([-0.5 * (1 + np.tanh(lw[:, None] - th[None, :n])),
-                               0.5 * (1 + np.tanh(lw[:, None] - th[None, n:2 * n]))])
-                # variables [delta (2n), c, t]; rows: -(r + J d + c) <= 0 ; (r + J d + c) - t <= 0
-                A = np.vstack([np.hstack([-J, -np.ones((m_, 1)), np.zeros((m_, 1))]),
-                               np.hstack([J, np.ones((m_, 1)), -np.ones((m_, 1))])])
-                bvec = np.concatenate([r, -r])
-                bnds = [(max(-radius, lo - t_), min(radius, hi - t_)) for t_ in th] + [(None, None), (0, None)]
-                res = scipy.optimize.linprog(np.r_[np.zeros(2 * n + 1), 1.0], A_ub=A, b_ub=bvec, bounds=bnds,
-                                             method="highs")
-                if res.status != 0:
-                    break
-                cand = th + res.x[:2 * n]
-                rc = _logmag(cand, lw, n) - lm
-                vc = rc.max() - rc.min()
-                pred = val - res.x[-1]
-                if vc < val - 1e-12:
-                    gain_ratio = (val - vc) / max(pred, 1e-300)
-                    th, r, val = cand, rc, vc
-                    if gain_ratio > 0.75:
-                        radius = min(2 * radius, 4.0)
-                else:
-                    radius /= 4
-                if radius < 1e-7 or pred < 1e-10:
-                    break
-            return val, th
-
-        for th0 in starts:
-            cand = solve(th0, sub)
-            if best is None or cand[0] < best[0]:
-                best = cand
-        if sub.size < w.size:
-            cand = solve(best[1], np.arange(w.size))
-            if cand[0] < best[0]:
-                best = cand
-        theta = best[1]
-    _, r = spread(theta)
-    logk = -r.min()
-    z = np.exp(theta[:n])
-    p = np.exp(theta[n:2 * n])
-    # drop zero/pole pairs that cancel (the fit did not need them); the weight's order is what remains
-    zs, ps = list(np.sort(z)), list(np.sort(p))
-    for zi in list(zs):
-        close = [pj for pj in ps if abs(np.log(zi / pj)) < 1e-6]
-        if close:
-            zs.remove(zi)
-            ps.remove(close[0])
-    z, p, n = np.array(zs), np.array(ps), len(zs)
-    k = float(np.exp(logk))
-    num, den = np.array([k]), np.array([1.0])
-    for zi in z:
-        num = np.polymul(num, [1.0 / zi, 1.0])
-    for pi in p:
-        den = np.polymul(den, [1.0 / pi, 1.0])
-    W = control.tf(num, den, name=f"weight_order{n}")
-    mag = np.abs(freqresp(W, w)[:, 0, 0])
-    ratio = mag / m
-    if ratio.min() < 1.0:  # rounding in the polynomial form: lift the gain to cover exactly
-        W = W * float(1.0 / ratio.min())
-        k /= ratio.min()
-        mag = np.abs(freqresp(W, w)[:, 0, 0])
-        ratio = mag / m
-    inv = np.argsort(idx)
-    return WeightFit(weight=W, omega=w[inv], magnitude=m[inv], order=n, overbound=float(ratio.max() - 1.0),
-                     min_ratio=float(ratio.min()), zeros=np.sort(z), poles=np.sort(p), gain=k)
+    W, z, p, k, ratio = _fit_siso(w[idx], m[idx], order, n_starts, rng, bool(complex_pairs))
+    W = control.tf(W.num, W.den, name=f"weight_order{p.size}")
+    return WeightFit(weight=W, omega=w.copy(), magnitude=m.copy(), order=int(p.size),
+                     overbound=float(ratio.max() - 1.0), min_ratio=float(ratio.min()), zeros=z, poles=p, gain=k)
 
 
 # --------------------------------------------------------------------------------------------------- export

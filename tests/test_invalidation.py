@@ -404,3 +404,45 @@ def test_mimo_transfer_matrix_models_are_accepted():
     assert r1.gamma_min <= 0.1 * 1.01
     fb = sysid.frequency_bounds(Gc, data, noise_bound=0.05)
     assert np.nanmax(fb.bound) < 0.2
+
+
+def test_stored_sequence_is_not_the_extension_but_extension_is():
+    """The Markov sequence read as an FIR filter exceeds gamma (what the certificate is not); the constructed
+    central extension has ||Delta||_inf <= gamma, checked independently on a dense grid of its state space, and
+    reproduces the record by simulation."""
+    G, data, alpha = siso_case(80, seed=1)
+    r = sysid.invalidate(G, data, noise_bound=alpha, x0="zero", tol=1e-3)
+    c = r.certificate()
+    assert c.fir_peak_gain() > c.gamma * 1.01              # the defect: the stored FIR is not within gamma
+    assert "exists" in c.summary()
+    ex = c.extension(dt=1.0)
+    assert ex.verified and ex.delta.nstates == 79
+    D = ex.delta
+    # independent check of the norm: python-control's frequency response of the state space, 4000 points
+    w = np.linspace(0.0, np.pi, 4000)
+    mag = np.abs(np.asarray(D(np.exp(1j * w))).reshape(-1))
+    assert mag.max() <= r.gamma_min * (1 + 1e-9)
+    # the extension reproduces the data: Delta z + d = y - G u (z = G u), by simulating the state space
+    u = np.asarray(data.u)[:, 0]
+    z = scipy.signal.lfilter(B_G, A_G, u)
+    v = np.asarray(data.y)[:, 0] - z
+    out = np.asarray(control.forced_response(D, T=np.arange(80.0), U=z).outputs).reshape(-1)
+    np.testing.assert_allclose(out + c.noise[:, 0], v, atol=1e-9 * np.linalg.norm(v))
+
+
+def test_extension_of_a_mimo_certificate():
+    rng = np.random.default_rng(4)
+    n = 60
+    u = np.column_stack([gbn(n, 0.1, rng), gbn(n, 0.15, rng)])
+    G = control.ss(control.tf([[[0.1, 0.05], [0.02]], [[0.03], [0.2, 0.0]]],
+                              [[[1, -1.3, 0.45], [1, -0.8]], [[1, -0.7], [1, -0.5, 0.0]]], 1.0))
+    y0 = np.asarray(control.forced_response(G, T=np.arange(n, dtype=float), U=u.T).outputs).T
+    y = y0 + 0.2 * np.roll(y0, 1, axis=0) * np.array([1.0, -1.0])
+    y[0] = y0[0]
+    data = IOData(y + 1e-3 * rng.standard_normal(y.shape), u, 1.0)
+    r = sysid.invalidate(G, data, noise_bound=2e-3 * np.linalg.norm(y), x0="zero", tol=1e-3)
+    ex = r.certificate().extension()
+    assert ex.verified
+    w = np.linspace(0.0, np.pi, 1500)
+    peak = max(np.linalg.norm(np.asarray(ex.delta(np.exp(1j * x))), 2) for x in w)
+    assert peak <= r.gamma_min * (1 + 1e-9)

@@ -82,3 +82,28 @@ def test_relative_noise_bound_is_taken_on_the_invalidated_samples():
     assert r.noise_bound_source == "relative" and r.n_samples == 300
     with pytest.raises(ValueError, match="not both"):
         sysid.uncertainty_weight(G, d, noise_bound=0.1, noise_rel=0.01)
+
+
+def test_the_weight_states_its_informed_band_and_can_grow_outside_it():
+    """Below the record's lowest DFT frequency the bound used to be held flat without saying so; now the band
+    where the data inform is carried (attribute, summary, provenance) and ``uninformed="grow"`` raises l_m as
+    1/omega below it (up to 0.9)."""
+    G, d, alpha = _allpass_case(400)
+    held = sysid.uncertainty_weight(G, d, method="smith-doyle", noise_bound=alpha, x0="zero")
+    lo, hi = held.informed_band
+    assert lo == pytest.approx(2 * np.pi / 400, rel=0.2) and hi <= np.pi
+    w = held.omega
+    below = w < lo
+    assert below.sum() >= 5                                          # the default grid reaches below the band
+    assert held.provenance()["informed_band_rad_s"] == [lo, hi]
+    assert "informed band" in held.summary()
+    grown = sysid.uncertainty_weight(G, d, method="smith-doyle", noise_bound=alpha, x0="zero", uninformed="grow")
+    at = np.interp(np.log(lo), np.log(w), held.parts["l_m"])
+    expect = np.maximum(held.parts["l_m"][below], np.minimum(0.9, at * lo / w[below]))
+    np.testing.assert_allclose(grown.parts["l_m"][below], expect, rtol=1e-9)
+    np.testing.assert_allclose(grown.parts["l_m"][~below], held.parts["l_m"][~below])
+    assert grown.parts["l_m"][0] > 2 * held.parts["l_m"][0]
+    with pytest.raises(ValueError, match="uninformed"):
+        sysid.uncertainty_weight(G, d, method="smith-doyle", noise_bound=alpha, uninformed="guess")
+    with pytest.raises(ValueError, match="informed"):
+        sysid.uncertainty_weight(G, d, method="smith-doyle", noise_bound=alpha, informed=(1.0, 0.1))

@@ -71,6 +71,60 @@ def test_property_fit_always_covers(c, slope):
     assert np.all(mag >= lb[::3] * (1 - 1e-12))
 
 
+def _resonant_bound(w, zeta=0.15, w0=3e-3):
+    """|W| of a weight with a lightly damped zero pair and pole pair: no real-pole weight follows it closely."""
+    true = control.tf([1 / w0 ** 2, 2 * 0.7 / w0, 1.0], [1 / (1.3 * w0) ** 2, 2 * zeta / (1.3 * w0), 1.0]) * 0.2
+    return np.abs(freqresp(true, w)[:, 0, 0])
+
+
+def test_fit_complex_pairs_cover_a_resonant_bound():
+    """Real poles only over-bound a resonance by far more than 20 %; complex pairs fit it (order 2)."""
+    w = np.logspace(-5, -1, 120)
+    lb = _resonant_bound(w)
+    real = sysid.fit_weight(w, lb, 2, complex_pairs=False)
+    cplx = sysid.fit_weight(w, lb, 2)
+    assert real.overbound > 0.5
+    assert cplx.overbound < 0.01 and cplx.covers
+    mag = np.abs(freqresp(cplx.weight, w)[:, 0, 0])
+    assert cplx.overbound == pytest.approx(np.max(mag / lb) - 1, rel=1e-9)
+    assert np.all(mag >= lb * (1 - 1e-12))
+    p, z = control.poles(cplx.weight), control.zeros(cplx.weight)
+    assert np.all(p.real < 0) and np.all(z.real < 0) and np.any(np.abs(p.imag) > 0)
+    np.testing.assert_allclose(np.sort_complex(p), np.sort_complex(cplx.poles), rtol=1e-6)
+    assert "zeros [rad/s]" in cplx.summary()
+
+
+def test_fit_diagonal_weight_per_channel():
+    w = np.logspace(-5, -1, 80)
+    a = 0.1 * np.sqrt(1 + (w / 1e-3) ** 2)
+    b = _resonant_bound(w)
+    fit = sysid.fit_weight(w, np.column_stack([a, b]), 2)
+    assert fit.weight.noutputs == fit.weight.ninputs == 2 and len(fit.channels) == 2
+    resp = freqresp(fit.weight, w)
+    assert np.all(resp[:, 0, 1] == 0) and np.all(resp[:, 1, 0] == 0)
+    for c, bound in enumerate((a, b)):
+        assert np.all(np.abs(resp[:, c, c]) >= bound * (1 - 1e-12))
+    assert fit.overbound == pytest.approx(max(f.overbound for f in fit.channels))
+    assert fit.overbound < 0.05
+    df = fit.to_dataframe()
+    assert list(df.columns[:4]) == ["omega", "bound_1", "weight_1", "ratio_1"]
+    sysid.check_weight(fit.weight)
+
+
+def test_fill_uninformed_grows_outside_the_informed_band():
+    w = np.logspace(-6, -1, 51)
+    b = np.full(w.size, 0.2)
+    b[w < 1e-5] = np.nan
+    held = sysid.fill_uninformed(w, b)
+    assert np.allclose(held, 0.2)                    # the old behaviour: held flat
+    grown = sysid.fill_uninformed(w, b, informed=(3e-4, 0.1), growth=1.0, ceiling=0.9)
+    low = w < 3e-4
+    np.testing.assert_allclose(grown[low], np.minimum(0.9, 0.2 * 3e-4 / w[low]))
+    np.testing.assert_allclose(grown[~low], 0.2)
+    with pytest.raises(ValueError, match="informed"):
+        sysid.fill_uninformed(w, b, informed=(1e-2, 1e-3), growth=1.0)
+
+
 def test_fit_bad_input():
     with pytest.raises(ValueError, match="magnitude"):
         sysid.fit_weight(W, -np.ones_like(W), 2)
@@ -78,6 +132,10 @@ def test_fit_bad_input():
         sysid.fit_weight(-W, np.ones_like(W), 2)
     with pytest.raises(ValueError, match="equal length"):
         sysid.fit_weight(W, np.ones(3), 2)
+    with pytest.raises(ValueError, match="shape"):
+        sysid.fit_weight(W, np.ones((W.size, 2, 2)), 2)
+    with pytest.raises(TypeError, match="complex_pairs"):
+        sysid.fit_weight(W, np.ones(W.size), 2, complex_pairs="yes")
 
 
 def test_save_load_roundtrip(tmp_path):
