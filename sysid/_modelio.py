@@ -490,12 +490,18 @@ def save_model(path, result_or_model, *, history=None, input_units=None, output_
 # ---------------------------------------------------------------------------------------------- load
 def _read_doc(path) -> dict:
     path = Path(path)
-    text = path.read_text(encoding="utf-8")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise DataError(f"{path}: not a JSON model file (not UTF-8 text: byte at offset {exc.start} cannot be "
+                        f"decoded)") from None
     try:
         doc = json.loads(text, parse_constant=lambda c: float(c))
     except json.JSONDecodeError as exc:
         raise DataError(f"{path}: not a JSON model file ({exc.msg} at line {exc.lineno}, column {exc.colno})") \
             from None
+    except RecursionError:
+        raise DataError(f"{path}: not a model file (its JSON is nested too deeply to be read)") from None
     if not isinstance(doc, dict):
         raise DataError(f"{path}: a model file must hold a JSON object, got {type(doc).__name__}")
     fmt = doc.get("format")
@@ -665,6 +671,8 @@ def load_model(path, *, scaled: bool = False, as_ss: bool = False, with_delay: b
     names = dict(inputs=p["inputs"], outputs=p["outputs"], name=system_name(p["name"]))
     A, B, C, D = p["A"], p["B"], p["C"], p["D"]
     L, R = p["L"], p["R"]
+    if p["kind"] == "tf":  # the two stored forms must describe the same system, whichever is returned
+        _check_forms_agree(path, p, names)
     if scaled:
         B, C, D = B @ R, L @ C, L @ D @ R
     ss = control.ss(A, B, C, D, dt, **names)
@@ -676,17 +684,7 @@ def load_model(path, *, scaled: bool = False, as_ss: bool = False, with_delay: b
                 raise DataError(f"{path}: a tf with non-diagonal scaling cannot be returned scaled; use as_ss=True")
             lr = np.outer(np.diag(L), np.diag(R))
             num = [[c * lr[i, j] for j, c in enumerate(row)] for i, row in enumerate(num)]
-        tf = control.tf(num, den, dt, **names)
-        # the two stored forms must describe the same system
-        omega = _check_freqs(dt, A)
-        with np.errstate(all="ignore"):
-            g_ss, g_tf = freqresp(ss, omega), freqresp(tf, omega)
-        ok = np.isfinite(g_ss) & np.isfinite(g_tf)  # skip a frequency that happens to sit on a pole
-        scale = max(float(np.max(np.abs(g_ss[ok]), initial=0.0)), 1e-300)
-        if not np.allclose(g_ss[ok], g_tf[ok], rtol=1e-6, atol=1e-8 * scale):
-            raise DataError(f"{path}: the stored num/den and A, B, C, D describe different systems "
-                            f"(max response difference {np.max(np.abs(g_ss[ok] - g_tf[ok])):.3g})")
-        model = tf
+        model = control.tf(num, den, dt, **names)
     if with_delay and np.any(p["io_delay"] > 0):
         if dt == 0:
             raise ValueError(f"{path}: with_delay needs a sampled model; this one is continuous (use control.pade "
@@ -699,6 +697,22 @@ def load_model(path, *, scaled: bool = False, as_ss: bool = False, with_delay: b
                  u_offset=p["u_offset"], name=p["name"], meta=p["meta"], kind=p["kind"],
                  internal_delay_samples=p["internal_delay_samples"])
     return model, extra
+
+
+def _check_forms_agree(path, p: dict, names: dict) -> None:
+    """A ``tf`` file stores num/den beside A, B, C, D (physical units): refuse it when they describe different
+    systems (compared at a few frequencies, :func:`_check_freqs`)."""
+    dt = p["dt"]
+    ss = control.ss(p["A"], p["B"], p["C"], p["D"], dt, **names)
+    tf = control.tf(p["num"], p["den"], dt, **names)
+    omega = _check_freqs(dt, p["A"])
+    with np.errstate(all="ignore"):
+        g_ss, g_tf = freqresp(ss, omega), freqresp(tf, omega)
+    ok = np.isfinite(g_ss) & np.isfinite(g_tf)  # skip a frequency that happens to sit on a pole
+    scale = max(float(np.max(np.abs(g_ss[ok]), initial=0.0)), 1e-300)
+    if not np.allclose(g_ss[ok], g_tf[ok], rtol=1e-6, atol=1e-8 * scale):
+        raise DataError(f"{path}: the stored num/den and A, B, C, D describe different systems "
+                        f"(max response difference {np.max(np.abs(g_ss[ok] - g_tf[ok])):.3g})")
 
 
 def _check_freqs(dt: float, A) -> np.ndarray:

@@ -2,9 +2,11 @@
 
 Each module in this package defines ``register(subparsers)``, which adds one sub-command and sets its handler
 through ``parser.set_defaults(func=...)``; the handler takes the parsed arguments and returns an exit code (or None
-for 0).  Errors become one line on stderr: exit code 2 for usage errors (bad option values), 1 for data errors
-(unreadable or unusable files, solver failures).  Ctrl-C prints ``sysid: interrupted`` and exits with 130 (SIGTERM:
-``sysid: terminated``, 143); partly written outputs are removed.  ``--debug`` shows the traceback instead.
+for 0).  Errors become one line on stderr: exit code 2 for usage errors (bad option values, including those
+argparse finds, with a hint to ``--help``), 1 for data errors (unreadable or unusable files, naming the file; solver
+failures).  Ctrl-C prints ``sysid: interrupted`` and exits with 130 (SIGTERM: ``sysid: terminated``, 143); no output
+of the interrupted run remains (:class:`sysid.cli._common.OutputSet`).  ``--debug`` shows the traceback instead.
+Text from files is shown with non-printable characters escaped.
 """
 from __future__ import annotations
 
@@ -19,10 +21,20 @@ import threading
 __all__ = ["main", "build_parser"]
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser with usage errors in one line, and a hint to ``--help`` instead of the usage text
+    (sub-command parsers are of the same class)."""
+
+    def error(self, message):
+        from ._common import printable
+
+        self.exit(2, f"{self.prog}: error: {printable(message)} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .. import __version__
 
-    parser = argparse.ArgumentParser(prog="sysid", description="Identification for control of process plants.")
+    parser = _Parser(prog="sysid", description="Identification for control of process plants.")
     parser.add_argument("--version", action="version", version=f"sysid {__version__}",
                         help="print the version and exit")
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
@@ -30,6 +42,7 @@ def build_parser() -> argparse.ArgumentParser:
     for mod in sorted(m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_")):
         module = importlib.import_module(f"{__name__}.{mod}")
         module.register(sub)
+    parser.commands = sorted(sub.choices)
     return parser
 
 
@@ -59,11 +72,12 @@ def _restore_sigterm(previous) -> None:
 def main(argv=None) -> int:
     """Entry point of the ``sysid`` console script; returns the exit code."""
     from .._errors import DataError, SolverError
+    from ._common import printable
 
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
-        parser.print_help(sys.stderr)
+        print(f"sysid: error: give a command ({', '.join(parser.commands)}) (see 'sysid --help')", file=sys.stderr)
         return 2
     previous = _install_sigterm()
     try:
@@ -87,8 +101,11 @@ def main(argv=None) -> int:
             code = 2
         else:
             code = 1
-        msg = str(exc).replace("\n", " ") or type(exc).__name__
-        print(f"sysid {args.command}: error: {msg}", file=sys.stderr)
+        if isinstance(exc, MemoryError):
+            msg = "out of memory"
+        else:
+            msg = " ".join(str(exc).split()) or type(exc).__name__
+        print(f"sysid {args.command}: error: {printable(msg)}", file=sys.stderr)
         return code
     finally:
         _restore_sigterm(previous)

@@ -23,9 +23,11 @@ scales; ``--preset paper`` gives the column study's Table 1 values; the grid opt
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
-from ._common import add_output_args, save_figure
+from ._common import OutputSet, add_output_args, echo, reading
 
 _GRID_RULE = (
     "Default grids follow the plant (--preset plant). Let w_lo be the smaller of the plant's slowest pole "
@@ -107,13 +109,21 @@ def register(sub) -> None:
     r.set_defaults(func=run_pi)
 
 
-def _check_outputs(args):
-    from ._common import refuse_existing
-
+def _outputs(args) -> OutputSet:
+    """The run's outputs, checked before any work (the input files are the model, weight, K0 and reference)."""
     reference = getattr(args, "reference", None)
     inputs = [args.model, getattr(args, "weight", None), getattr(args, "k0", None),
               reference if reference and reference.lower() not in ("paper", "none") else None]
-    refuse_existing(args.output, args.plot, force=args.force, inputs=inputs)
+    if args.weight and Path(args.weight).suffix.lower() not in (".json", ".mat"):
+        raise ValueError(f"--weight {args.weight!r}: a weight file ends in .json or .mat (sysid.weight/1)")
+    out = OutputSet(force=args.force, inputs=inputs)
+    try:
+        out.add(args.output, "-o")
+        out.add(args.plot, "--plot", figure=True)
+    except BaseException:
+        out.discard()
+        raise
+    return out
 
 
 def _dims(n: int, what: str) -> str:
@@ -122,10 +132,11 @@ def _dims(n: int, what: str) -> str:
 
 def _plant_and_scaling(args):
     """The plant as stored, its file information and the scaling (checked against the plant's dimensions)."""
-    from .._modelio import load_model
     from .. import paper
+    from .._modelio import load_model
 
-    plant, info = load_model(args.model, info=True)
+    with reading(args.model, "model file"):
+        plant, info = load_model(args.model, info=True)
     ny, nu = plant.noutputs, plant.ninputs
     if args.scaling == "paper":
         L, R = paper.scaling()
@@ -223,13 +234,15 @@ def _grids(args, plant_grids, stored=None, *, basis=False):
 
 def _weight(args):
     import control
+
     from .._delay import delay_weight
 
     parts = []
     if args.weight:
         from .._weights import load_weight
 
-        parts.append(load_weight(args.weight))
+        with reading(args.weight, "weight file"):
+            parts.append(load_weight(args.weight))
     if args.delay_weight is not None:
         parts.append(delay_weight(args.delay_weight, 3))
     if not parts:
@@ -240,9 +253,9 @@ def _weight(args):
     return w
 
 
-def _save(args, controller, plant_info, meta):
-    from .._modelio import save_model
+def _save(path, args, controller, plant_info, meta):
     from .._data import jsonable
+    from .._modelio import save_model
 
     in_units = list(plant_info.get("output_units") or [])
     out_units = list(plant_info.get("input_units") or [])
@@ -251,48 +264,60 @@ def _save(args, controller, plant_info, meta):
         kw["input_units"] = in_units
     if len(out_units) == controller.noutputs:
         kw["output_units"] = out_units
-    save_model(args.output, controller, meta={"design": jsonable(meta)}, force=args.force, **kw)
+    save_model(path, controller, meta={"design": jsonable(meta)}, force=True, **kw)
 
 
 def run_qparam(args) -> int:
+    with _outputs(args) as out:
+        _qparam(args, out)
+    echo(f"wrote {args.output}" + (f" and {args.plot}" if args.plot else ""))
+    return 0
+
+
+def _qparam(args, out) -> None:
     import design
 
-    _check_outputs(args)
     plant, info, scaling = _plant_and_scaling(args)
     W = _weight(args)
     G, plant_grids, notes = _design_plant(args, plant, info, W)
     grids = _grids(args, plant_grids, basis=True)
     for n in notes:
-        print(f"note: {n}")
-    print(f"designing K0 for the {G.noutputs}x{G.ninputs} plant {args.model} (a convex programme; this can take a "
-          "while) ...", flush=True)
+        echo(f"note: {n}")
+    echo(f"designing K0 for the {G.noutputs}x{G.ninputs} plant {args.model} (a convex programme; this can take a "
+         "while) ...", flush=True)
     res = design.qparam_design(
         G, weight=W, scaling=scaling, u_max=args.u_max, coupling_weight=args.coupling_weight,
         margin=args.margin, method=args.method, solver=args.solver, integral_action=args.integral_action,
         preset=grids)
-    print(res.summary())
+    echo(res.summary())
     if args.plot:
         ax = res.plot()
-        save_figure(ax.flat[0].figure, args.plot, force=args.force)
+        out.save_figure(args.plot, ax.flat[0].figure)
     meta = res.as_dict()
     meta["check"] = res.check.as_dict()
     meta["plant_file"] = str(args.model)
     meta["notes"] = notes
-    _save(args, res.controller, info, meta)
-    print(f"wrote {args.output}")
-    return 0
+    _save(out.temp(args.output), args, res.controller, info, meta)
 
 
 def run_pi(args) -> int:
-    import design
-    from .._modelio import load_model
-    from .. import paper
+    with _outputs(args) as out:
+        _pi(args, out)
+    echo(f"wrote {args.output}" + (f" and {args.plot}" if args.plot else ""))
+    return 0
 
-    _check_outputs(args)
+
+def _pi(args, out) -> None:
+    import design
+
+    from .. import paper
+    from .._modelio import load_model
+
     plant, info, scaling = _plant_and_scaling(args)
     W = _weight(args)
     G, plant_grids, notes = _design_plant(args, plant, info, W)
-    K0, k0_info = load_model(args.k0, info=True)
+    with reading(args.k0, "controller file (--k0)"):
+        K0, k0_info = load_model(args.k0, info=True)
     stored = None
     g_meta = ((k0_info.get("meta") or {}).get("design") or {}).get("grids")
     if g_meta:
@@ -311,23 +336,22 @@ def run_pi(args) -> int:
                              f"{_dims(plant.ninputs, 'input')}; pass a controller file of matching size or "
                              f"--reference none")
     elif reference != "none":
-        ref = load_model(reference)
+        with reading(reference, "controller file (--reference)"):
+            ref = load_model(reference)
     refine = {"auto": "auto", "yes": True, "no": False}[args.refine]
     for n in notes:
-        print(f"note: {n}")
-    print(f"reducing K0 to a PI controller for the {G.noutputs}x{G.ninputs} plant {args.model} ...", flush=True)
+        echo(f"note: {n}")
+    echo(f"reducing K0 to a PI controller for the {G.noutputs}x{G.ninputs} plant {args.model} ...", flush=True)
     res = design.reduce_pi(G, K0, weight=W, scaling=scaling, weights=args.weights,
                            stability=args.stability, refine=refine, u_max=args.u_max,
                            coupling_weight=args.coupling_weight, margin=args.margin, reference=ref,
                            preset=grids)
-    print(res.summary())
+    echo(res.summary())
     if args.plot:
         ax = res.plot()
-        save_figure(ax.flat[0].figure, args.plot, force=args.force)
+        out.save_figure(args.plot, ax.flat[0].figure)
     meta = res.as_dict()
     meta["plant_file"] = str(args.model)
     meta["k0_file"] = str(args.k0)
     meta["notes"] = notes
-    _save(args, res.controller, info, meta)
-    print(f"wrote {args.output}")
-    return 0
+    _save(out.temp(args.output), args, res.controller, info, meta)

@@ -11,8 +11,8 @@ measured against simulated outputs in the style of the paper's Fig. 4.
 """
 from __future__ import annotations
 
-from ._common import (add_data_args, add_output_args, add_structure_args, read_for_selection, run_selection,
-                      save_figure, selection_report, write_json_output)
+from ._common import (OutputSet, add_data_args, add_output_args, add_structure_args, delay_hint, echo,
+                      read_for_selection, run_selection, selection_report, working_on)
 
 __all__ = ["register"]
 
@@ -64,35 +64,43 @@ def run(args) -> int:
     from .._modelio import save_model
 
     order = _order(args.order)
-    raw, data, orders, delays, feedthrough = read_for_selection(args)
-    report = None
-    if order is None:
-        sel = run_selection(args, raw, data, orders, delays, feedthrough, n_repeat=args.repeat)
-        res = sel.result
-        report = selection_report(sel)
-        print(f"automatic path ({sel.criterion}): {sel.structure} model of order {sel.best_order}")
-    else:
-        res = _fixed(data, order, args, delays, feedthrough)
-    print(res.summary())
-    if report is not None and report["notes"] and not getattr(res, "notes", None):
-        print("\n".join(f"Note: {n}" for n in report["notes"]))
-    save_model(args.output, res, force=args.force)
-    print(f"model written to {args.output}")
-    if args.json:
-        out = {"outputs": res.outputs, "fit_percent": res.fit_percent.tolist(), "n_states": int(res.model.nstates),
-               "notes": list(getattr(res, "notes", []))}
-        if hasattr(res, "poles"):
-            out.update(n_poles=res.n_poles, poles_real=[p.real.tolist() for p in res.poles],
-                       poles_imag=[p.imag.tolist() for p in res.poles], n_params_per_output=res.n_params,
-                       iterations=res.n_iterations, structure=res.structure)
-        if report is not None:
-            out["selection"] = report
-        write_json_output(args.json, out, force=args.force)
-    if args.plot:
-        import matplotlib
+    with OutputSet(force=args.force, inputs=[args.data, args.validation]) as out:
+        out.add(args.output, "-o")
+        out.add(args.json, "--json")
+        out.add(args.plot, "--plot", figure=True)
+        raw, data, orders, delays, feedthrough = read_for_selection(args, out)
+        report = None
+        if order is None:
+            sel = run_selection(args, raw, data, orders, delays, feedthrough, n_repeat=args.repeat)
+            res = sel.result
+            report = selection_report(sel)
+            echo(f"automatic path ({sel.criterion}): {sel.structure} model of order {sel.best_order}")
+        else:
+            with working_on(args.data, hint=delay_hint(args)):
+                res = _fixed(data, order, args, delays, feedthrough)
+        echo(res.summary())
+        if report is not None and report["notes"] and not getattr(res, "notes", None):
+            echo("\n".join(f"Note: {n}" for n in report["notes"]))
+        save_model(out.temp(args.output), res, force=True)
+        if args.json:
+            summary = {"outputs": res.outputs, "fit_percent": res.fit_percent.tolist(),
+                       "n_states": int(res.model.nstates), "notes": list(getattr(res, "notes", []))}
+            if hasattr(res, "poles"):
+                summary.update(n_poles=res.n_poles, poles_real=[p.real.tolist() for p in res.poles],
+                               poles_imag=[p.imag.tolist() for p in res.poles], n_params_per_output=res.n_params,
+                               iterations=res.n_iterations, structure=res.structure)
+            if report is not None:
+                summary["selection"] = report
+            out.write_json(args.json, summary)
+        if args.plot:
+            import matplotlib
 
-        matplotlib.use("Agg")
-        axes = res.plot()
-        save_figure(axes[0].figure, args.plot, force=args.force)
-        print(f"figure written to {args.plot}")
+            matplotlib.use("Agg")
+            axes = res.plot()
+            out.save_figure(args.plot, axes[0].figure)
+    echo(f"model written to {args.output}")
+    if args.json:
+        echo(f"summary written to {args.json}")
+    if args.plot:
+        echo(f"figure written to {args.plot}")
     return 0

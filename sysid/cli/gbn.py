@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._common import add_output_args, split_names
+from ._common import OutputSet, add_output_args, echo, split_names
 
 __all__ = ["register", "run", "parse_levels"]
 
@@ -69,7 +69,8 @@ def register(sub) -> None:
     p.add_argument("--min-hold", type=int, default=1, help="minimum run length in samples (default 1)")
     p.add_argument("--seed", type=int, help="random seed (the same seed gives the same schedule)")
     p.add_argument("--start", help="start time (ISO, e.g. 2004-09-09T08:00): timestamps instead of seconds")
-    p.add_argument("--names", help="comma-separated input names (default u1,u2,...)")
+    p.add_argument("--names", help="comma-separated input names (default u1,u2,...; not starting with =, +, - "
+                                    "or @, which spreadsheets read as formulas)")
     p.add_argument("--units", help="comma-separated input units (default none; empty entries for none)")
     p.add_argument("--no-check", action="store_true", help="do not check and redraw realisations")
     p.add_argument("--max-tries", type=int, default=100, help="draws per input before giving up (default 100)")
@@ -88,6 +89,9 @@ def _channel_headers(args) -> list[str]:
     for nm in names:
         if any(c in nm for c in ",[]\"\n"):
             raise ValueError(f"--names entries must not contain commas, brackets or quotes, got {nm!r}")
+        if nm[0] in "=+-@" or not nm.isprintable():
+            raise ValueError(f"--names entries must be printable and not start with =, +, - or @ (a spreadsheet "
+                             f"would read the CSV header as a formula), got {nm!r}")
     if args.units is None:
         units = [""] * n
     else:
@@ -119,7 +123,7 @@ def _time_column(n: int, dt: float, start: str | None):
     return stamps.strftime(fmt)
 
 
-def _plot(u, design, levels, headers, args):
+def _plot(u, design, levels, headers, args, out):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -127,7 +131,6 @@ def _plot(u, design, levels, headers, args):
     import scipy.signal
 
     from .._signals import gbn_spectrum
-    from ._common import save_figure
 
     n, m = u.shape
     fig, axes = plt.subplots(m + 1, 1, figsize=(8, 2.2 * m + 3.5))
@@ -150,36 +153,36 @@ def _plot(u, design, levels, headers, args):
     axes[m].set_ylabel("spectrum, two-sided [unit^2 s/rad]")
     axes[m].legend(fontsize=8)
     fig.tight_layout()
-    save_figure(fig, args.plot, force=args.force)
+    out.save_figure(args.plot, fig)
 
 
 def run(args) -> int:
     import pandas as pd
 
     from .._signals import _levels, gbn, gbn_design
-    from .._util import atomic_path, check_int
-    from ._common import refuse_existing
+    from .._util import check_int
 
-    refuse_existing(args.output, args.plot, force=args.force)  # fail before any work
-    n_inputs = check_int("--inputs", args.inputs, minimum=1)
-    check_int("--samples", args.samples, minimum=1)
-    headers = _channel_headers(args)
-    levels = parse_levels(args.levels, n_inputs)
-    design = gbn_design(p_switch=args.p_switch, mean_switch_time=args.mean_switch_time,
-                        settling_time=args.settling_time, dt=args.dt, min_hold=args.min_hold, rule=args.rule)
-    time_col = _time_column(args.samples, args.dt, args.start)
-    u = gbn(args.samples, n_inputs, p_switch=design.p_switch, dt=args.dt, levels=levels, min_hold=args.min_hold,
-            rng=args.seed, check=not args.no_check, max_tries=args.max_tries)
-    frame = pd.DataFrame(u, columns=headers)
-    frame.insert(0, "time", time_col)
-    with atomic_path(args.output, force=args.force) as tmp:
-        frame.to_csv(tmp, index=False)
-    if args.plot is not None:
-        _plot(u, design, _levels(levels, n_inputs), headers, args)
-    print(design.summary())
+    with OutputSet(force=args.force) as out:
+        out.add(args.output, "-o")
+        out.add(args.plot, "--plot", figure=True)  # all outputs checked before any work
+        n_inputs = check_int("--inputs", args.inputs, minimum=1)
+        check_int("--samples", args.samples, minimum=1)
+        headers = _channel_headers(args)
+        levels = parse_levels(args.levels, n_inputs)
+        design = gbn_design(p_switch=args.p_switch, mean_switch_time=args.mean_switch_time,
+                            settling_time=args.settling_time, dt=args.dt, min_hold=args.min_hold, rule=args.rule)
+        time_col = _time_column(args.samples, args.dt, args.start)
+        u = gbn(args.samples, n_inputs, p_switch=design.p_switch, dt=args.dt, levels=levels,
+                min_hold=args.min_hold, rng=args.seed, check=not args.no_check, max_tries=args.max_tries)
+        frame = pd.DataFrame(u, columns=headers)
+        frame.insert(0, "time", time_col)
+        frame.to_csv(out.temp(args.output), index=False)
+        if args.plot is not None:
+            _plot(u, design, _levels(levels, n_inputs), headers, args, out)
+    echo(design.summary())
     for j in range(n_inputs):
         n_sw = int(np.count_nonzero(np.diff(u[:, j]) != 0))
-        print(f"  {headers[j]}: {n_sw} switches (expected {design.expected_switches(args.samples):.1f}), "
-              f"mean run {args.samples / (n_sw + 1) * args.dt:.6g} s")
-    print(f"wrote {args.output}" + (f" and {args.plot}" if args.plot else ""))
+        echo(f"  {headers[j]}: {n_sw} switches (expected {design.expected_switches(args.samples):.1f}), "
+             f"mean run {args.samples / (n_sw + 1) * args.dt:.6g} s")
+    echo(f"wrote {args.output}" + (f" and {args.plot}" if args.plot else ""))
     return 0

@@ -15,13 +15,14 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from .._io import inspect_csv
-    from ._common import check_inputs
+    from ._common import check_inputs, echo, reading
 
     check_inputs(*args.files)
     for k, f in enumerate(args.files):
-        info = inspect_csv(f, time=args.time, delimiter=args.delimiter, header=None if args.no_header else "infer",
-                           dayfirst=True if args.dayfirst else None)
+        with reading(f, "log", usage_errors=True):
+            info = inspect_csv(f, time=args.time, delimiter=args.delimiter,
+                               header=None if args.no_header else "infer", dayfirst=True if args.dayfirst else None)
         if k:
-            print()
-        print(info.summary())
+            echo()
+        echo(info.summary())
     return 0

@@ -9,8 +9,8 @@ the order, ``--json`` writes the table, ``-o`` saves the model chosen (:func:`sy
 """
 from __future__ import annotations
 
-from ._common import (add_data_args, add_structure_args, read_for_selection, run_selection, save_figure,
-                      selection_report, write_json_output)
+from ._common import (OutputSet, add_data_args, add_structure_args, echo, read_for_selection, run_selection,
+                      selection_report)
 
 __all__ = ["register"]
 
@@ -29,21 +29,29 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    raw, data, orders, delays, feedthrough = read_for_selection(args)
-    sel = run_selection(args, raw, data, orders, delays, feedthrough)
-    print(sel.summary())
+    with OutputSet(force=args.force, inputs=[args.data, args.validation]) as out:
+        out.add(args.json, "--json")
+        out.add(args.output, "-o")
+        out.add(args.plot, "--plot", figure=True)
+        raw, data, orders, delays, feedthrough = read_for_selection(args, out)
+        sel = run_selection(args, raw, data, orders, delays, feedthrough)
+        echo(sel.summary())
+        if args.json:
+            out.write_json(args.json, selection_report(sel))
+        if args.output:
+            from .._modelio import save_model
+
+            save_model(out.temp(args.output), sel.result, force=True)
+        if args.plot:
+            import matplotlib
+
+            matplotlib.use("Agg")
+            ax = sel.plot()
+            out.save_figure(args.plot, ax.figure)
     if args.json:
-        write_json_output(args.json, selection_report(sel), force=args.force)
+        echo(f"table written to {args.json}")
     if args.output:
-        from .._modelio import save_model
-
-        save_model(args.output, sel.result, force=args.force)
-        print(f"model of order {sel.best_order} written to {args.output}")
+        echo(f"model of order {sel.best_order} written to {args.output}")
     if args.plot:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        ax = sel.plot()
-        save_figure(ax.figure, args.plot, force=args.force)
-        print(f"figure written to {args.plot}")
+        echo(f"figure written to {args.plot}")
     return 0

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._common import add_output_args, parse_floats, save_figure
+from ._common import OutputSet, add_output_args, echo, parse_floats, reading
 
 
 def _ints(text: str, what: str, shape) -> object:
@@ -73,14 +73,26 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    from .._modelio import load_model
+
+    with OutputSet(force=args.force, inputs=[args.model]) as out:
+        out.add(args.output, "-o")
+        out.add(args.plot, "--plot", figure=True)
+        with reading(args.model, "model file"):
+            model, info = load_model(args.model, info=True)
+        res = _reduce(args, model, info)
+        echo(res.summary())
+        _save(args, res, info, out.temp(args.output))
+        if args.plot:
+            axes = res.plot()
+            out.save_figure(args.plot, axes.flat[0].figure)
+    echo(f"reduced model written to {args.output}" + (f", Bode plot to {args.plot}" if args.plot else ""))
+    return 0
+
+
+def _reduce(args, model, info):
     from .._freqfit import default_grid, reduce_model
-    from .._lti import system_name
-    from .._modelio import load_model, save_model
 
-    from ._common import refuse_existing
-
-    refuse_existing(args.output, args.plot, force=args.force, inputs=[args.model])
-    model, info = load_model(args.model, info=True)
     shape = (model.noutputs, model.ninputs)
     orders = _ints(args.orders, "--orders", shape)
     num_orders = None if args.num_orders is None else _ints(args.num_orders, "--num-orders", shape)
@@ -108,20 +120,22 @@ def run(args) -> int:
                        d2c=args.d2c, dead_times=dead_times, io_delay=info["io_delay"], num_orders=num_orders,
                        common_denominator=args.common_denominator, fixed_zeros=fixed, max_order=args.max_order,
                        tol=args.tol)
-    print(res.summary())
+    return res
+
+
+def _save(args, res, info, path) -> None:
+    from .._lti import system_name
+    from .._modelio import save_model
+
+    fixed = None if args.fixed_zeros is None else parse_floats(args.fixed_zeros, "--fixed-zeros")
     meta = {"reduction": {"source": str(args.model), **res.to_dict(), "fixed_zeros": fixed,
-                          "tol": args.tol if isinstance(orders, str) else None}}
+                          "tol": args.tol if args.orders == "auto" else None}}
     source_meta = info.get("meta")
     if isinstance(source_meta, dict) and source_meta:
         meta["source_meta"] = source_meta
     name = f"{info['name'].strip() if system_name(info['name']) else Path(args.model).stem} (reduced)"
-    save_model(args.output, res.model, history=list(info["history"]) + [res.history[-1]],
+    save_model(path, res.model, history=list(info["history"]) + [res.history[-1]],
                input_units=info["input_units"], output_units=info["output_units"], io_delay=res.io_delay,
                name=name, meta=meta, physical=True,
                scaling={"output_scale": info["output_scale"], "input_scale": info["input_scale"],
                         "y_offset": info["y_offset"], "u_offset": info["u_offset"]}, force=True)
-    print(f"reduced model written to {args.output}")
-    if args.plot:
-        axes = res.plot()
-        save_figure(axes.flat[0].figure, args.plot, force=True)
-    return 0

@@ -27,8 +27,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._common import (add_data_args, add_output_args, check_sample_time, refuse_existing, sampled_with_dead_times,
-                      save_figure, split_names)
+from ._common import (OutputSet, add_data_args, add_output_args, check_sample_time, echo, read_log, reading,
+                      sampled_with_dead_times, split_names, working_on)
 
 
 def register(sub) -> None:
@@ -76,8 +76,6 @@ _REPLAYED = ("shift", "remove_means", "detrend", "scale", "highpass", "decimate"
 
 
 def _scaled_data(args, model, info):
-    from .._io import read_csv
-
     inputs = split_names(args.inputs) or list(model.input_labels)
     outputs = split_names(args.outputs) or list(model.output_labels)
     kw = dict(inputs=inputs, outputs=outputs, time=args.time, dt=args.dt, delimiter=args.delimiter,
@@ -87,7 +85,7 @@ def _scaled_data(args, model, info):
         kw["max_gap"] = args.max_gap
     if args.resample is not None:
         kw["resample"] = args.resample
-    data = read_csv(args.data, **kw)
+    data = read_log(args.data, **kw)
     history = info.get("history") or []
     if any(h.get("step") in _REPLAYED for h in history):
         # the model file records its data's preprocessing: repeat it (delays, operating point, eq. 18 scaling,
@@ -116,13 +114,10 @@ def _check_pair(args, model, data):
 
 
 def _say(text: str) -> None:
-    print(text, flush=True)
+    echo(text, flush=True)
 
 
 def run(args):
-    import sysid
-    from .._lti import is_discrete
-
     if args.delay_max is not None and not args.delay_max > 0:
         raise ValueError(f"--delay-max must be > 0 s, got {args.delay_max}")
     if args.noise_bound is not None and args.noise_rel is not None:
@@ -133,13 +128,30 @@ def run(args):
             raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {val}")
     if args.max_samples < 50:
         raise ValueError(f"--max-samples must be >= 50, got {args.max_samples}")
-    refuse_existing(args.output, args.mat, args.csv, args.plot, force=args.force,
-                    inputs=[args.model, args.data])  # before the work
-    model, info = sysid.load_model(args.model, scaled=True, info=True)
+    with OutputSet(force=args.force, inputs=[args.model, args.data]) as out:   # all outputs checked first
+        out.add(args.output, "-o", suffixes=(".json", ".mat", ".csv"))
+        out.add(args.mat, "--mat", suffixes=(".mat",))
+        out.add(args.csv, "--csv", suffixes=(".csv",))
+        out.add(args.plot, "--plot", figure=True)
+        _work(args, out)
+    for path in (args.output, args.mat, args.csv, args.plot):
+        if path:
+            _say(f"wrote {path}")
+    return 0
+
+
+def _work(args, out) -> None:
+    import sysid
+
+    from .._lti import is_discrete
+
+    with reading(args.model, "model file"):
+        model, info = sysid.load_model(args.model, scaled=True, info=True)
     replays_shift = any(h.get("step") == "shift" for h in info.get("history") or [])
     io_delay = info.get("io_delay")
     if is_discrete(model) and not replays_shift and io_delay is not None and np.any(np.asarray(io_delay) != 0):
-        model, info = sysid.load_model(args.model, scaled=True, with_delay=True, info=True)
+        with reading(args.model, "model file"):
+            model, info = sysid.load_model(args.model, scaled=True, with_delay=True, info=True)
     data = _scaled_data(args, model, info)
     if not is_discrete(model) and not replays_shift and io_delay is not None and np.any(np.asarray(io_delay) != 0):
         # a continuous model with dead times (a reduced model): sampled at the log's dt with the dead times as
@@ -156,28 +168,23 @@ def run(args):
         alpha, how = "estimate", f"{args.noise_rel:g} x ||y||_2"
     else:
         alpha, how = "estimate", "estimated from the first differences of the model's residual"
-    res = sysid.uncertainty_weight(model, data, delay_max=args.delay_max, method=args.method, noise_bound=alpha,
-                                   noise_rel=args.noise_rel, x0=args.x0, rule=args.rule, order=args.order, omega=omega,
-                                   max_samples=args.max_samples, tol=args.tol, max_iter=args.max_iter,
-                                   progress=_say)
+    with working_on(args.data):
+        res = sysid.uncertainty_weight(model, data, delay_max=args.delay_max, method=args.method,
+                                       noise_bound=alpha, noise_rel=args.noise_rel, x0=args.x0, rule=args.rule,
+                                       order=args.order, omega=omega, max_samples=args.max_samples, tol=args.tol,
+                                       max_iter=args.max_iter, progress=_say)
     _say(res.summary())
     provenance = {"command": "sysid uncertainty", "model_file": str(args.model), "data_file": str(args.data),
                   **res.provenance(), "noise_bound_source": how, "x0_option": args.x0}
     meta = dict(structure="output-multiplicative", channels=list(model.output_labels), loop="scaled",
                 output_scale=info["output_scale"], input_scale=info["input_scale"], provenance=provenance)
-    sysid.save_weight(args.output, res.weight, omega=res.omega, bounds=res.parts, force=args.force, **meta)
-    _say(f"wrote {args.output}")
-    if args.mat:
-        sysid.save_weight(args.mat, res.weight, omega=res.omega, force=args.force, **meta)
-        _say(f"wrote {args.mat}")
-    if args.csv:
-        sysid.save_weight(args.csv, res.weight, omega=res.omega, force=args.force, **meta)
-        _say(f"wrote {args.csv}")
+    sysid.save_weight(out.temp(args.output), res.weight, omega=res.omega, bounds=res.parts, force=True, **meta)
+    for path in (args.mat, args.csv):
+        if path:
+            sysid.save_weight(out.temp(path), res.weight, omega=res.omega, force=True, **meta)
     if args.plot:
         import matplotlib
 
         matplotlib.use("Agg")
         ax = res.plot()
-        save_figure(ax.figure, args.plot, force=args.force)
-        _say(f"wrote {args.plot}")
-    return 0
+        out.save_figure(args.plot, ax.figure)

@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._common import (add_data_args, add_output_args, check_sample_time, load_data, refuse_existing,
-                      sampled_with_dead_times, save_figure, split_names, write_json_output)
+from ._common import (OutputSet, add_data_args, add_output_args, check_sample_time, echo, load_data, reading,
+                      sampled_with_dead_times, split_names, working_on)
 
 __all__ = ["register"]
 
@@ -46,7 +46,8 @@ def _prepare(args):
     from .._lti import is_discrete
     from .._modelio import load_model
 
-    model, info = load_model(args.model, as_ss=True, info=True)
+    with reading(args.model, "model file"):
+        model, info = load_model(args.model, as_ss=True, info=True)
     m_in, m_out = list(model.input_labels), list(model.output_labels)
     user_in, user_out = split_names(args.user_inputs), split_names(args.user_outputs)
     for arg, given, names in (("--inputs", user_in, m_in), ("--outputs", user_out, m_out)):
@@ -89,24 +90,51 @@ def _prepare(args):
 
 
 def run(args) -> int:
-    from .._data import jsonable
-    from .._validation import compare, residual_tests
-
     report_path = args.json or args.output
     if args.json and args.output and args.json != args.output:
         raise ValueError(f"give the report file once (--json or -o), got {args.json!r} and {args.output!r}")
-    refuse_existing(report_path, args.plot, force=args.force, inputs=[*args.models, args.data])  # before the work
+    with OutputSet(force=args.force, inputs=[*args.models, args.data]) as out:   # all outputs checked first
+        out.add(report_path, "--json" if args.json else "-o")
+        out.add(args.plot, "--plot", figure=True)
+        reports, compared = _validate_all(args)
+        if report_path:
+            from .._data import jsonable
+
+            report = reports[0] if len(reports) == 1 else {"data": str(args.data), "models": reports}
+            out.write_json(report_path, jsonable(report))
+        if args.plot:
+            import matplotlib
+
+            matplotlib.use("Agg")
+            if len(compared) == 1:
+                axes = next(iter(compared.values())).plot(time_unit=args.time_unit)
+            else:
+                from .._validation import CompareSet
+
+                axes = CompareSet(compared).plot(time_unit=args.time_unit)
+            out.save_figure(args.plot, np.atleast_1d(axes)[0].figure)
+    for path in (report_path, args.plot):
+        if path:
+            echo(f"wrote {path}")
+    return 0
+
+
+def _validate_all(args):
+    """Each model file on the log: (JSON-ready reports, comparisons by model file)."""
+    from .._validation import compare, residual_tests
+
     args.user_inputs, args.user_outputs, args.user_dt = args.inputs, args.outputs, args.dt
     reports, compared = [], {}
     for path in args.models:
         args.model = path
         ss, data, info = _prepare(args)
-        cmp = compare(ss, data, x0=args.x0)
-        res = residual_tests(ss, data, lags=args.lags, level=args.level, x0=args.x0)
-        print(f"model {path} on {args.data}: {data.n_samples} samples, dt = {data.dt:g} s, detrend: "
-              f"{args.detrend}{', prefiltered' if args.prefilter else ''}", flush=True)
-        print(cmp.summary())
-        print(res.summary(), flush=True)
+        with working_on(args.data):
+            cmp = compare(ss, data, x0=args.x0)
+            res = residual_tests(ss, data, lags=args.lags, level=args.level, x0=args.x0)
+        echo(f"model {path} on {args.data}: {data.n_samples} samples, dt = {data.dt:g} s, detrend: "
+             f"{args.detrend}{', prefiltered' if args.prefilter else ''}", flush=True)
+        echo(cmp.summary())
+        echo(res.summary(), flush=True)
         compared[str(path)] = cmp
         reports.append({
             "model": str(path), "data": str(args.data), "n_samples": data.n_samples, "dt": data.dt,
@@ -120,19 +148,5 @@ def run(args) -> int:
     if len(compared) > 1:
         from .._validation import CompareSet
 
-        print(CompareSet(compared).summary())
-    if report_path:
-        report = reports[0] if len(reports) == 1 else {"data": str(args.data), "models": reports}
-        write_json_output(report_path, jsonable(report), force=args.force)
-    if args.plot:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        if len(compared) == 1:
-            axes = next(iter(compared.values())).plot(time_unit=args.time_unit)
-        else:
-            from .._validation import CompareSet
-
-            axes = CompareSet(compared).plot(time_unit=args.time_unit)
-        save_figure(np.atleast_1d(axes)[0].figure, args.plot, force=args.force)
-    return 0
+        echo(CompareSet(compared).summary())
+    return reports, compared
