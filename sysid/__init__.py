@@ -23,7 +23,8 @@ The data flow, and where each step lives:
 * **reduction** -- :func:`fit_frequency_response` (:class:`FrequencyFitResult`), :func:`reduce_model`
   (:class:`ReductionResult`).
 * **uncertainty** -- :func:`invalidate` and :func:`invalidation_curve` (Poolla et al. 1994;
-  :class:`InvalidationResult`, :class:`InvalidationCurve`, :class:`ConsistencyCertificate`,
+  :class:`InvalidationResult`, :class:`InvalidationCurve`, :class:`ConsistencyCertificate` (its central
+  extension :class:`CertifiedExtension`),
   :class:`InvalidationWitness`), :func:`frequency_bounds` (:class:`FrequencyBounds`), :func:`delay_bound`,
   :func:`delay_weight`, :func:`delay_cover` (:class:`DelayCover`), :func:`combine_uncertainty`, :func:`fit_weight`
   (:class:`WeightFit`), :func:`weight_response`, :func:`check_weight`, :func:`plot_weight`, :func:`save_weight` /
@@ -54,12 +55,12 @@ from ._modelio import add_io_delay, load_model, save_model
 from ._validation import CompareResult, CompareSet, ResidualTestResult, compare, residual_tests
 from ._freqfit import FrequencyFitResult, ReductionResult, fit_frequency_response, reduce_model
 from ._delay import DelayCover, delay_bound, delay_cover, delay_weight
-from ._invalidation import (ConsistencyCertificate, FrequencyBounds, InvalidationCurve, InvalidationResult,
+from ._invalidation import (CertifiedExtension, ConsistencyCertificate, FrequencyBounds, InvalidationCurve, InvalidationResult,
                             InvalidationWitness, estimate_noise_bound, frequency_bounds, invalidate,
                             invalidation_curve)
 from ._weights import (WEIGHT_FORMAT, WeightFit, check_weight, combine_uncertainty, fill_uninformed, fit_weight,
                        load_weight, load_weight_samples, plot_weight, save_weight, weight_response)
-from ._uncertainty import UncertaintyWeight, uncertainty_weight, weight_grid
+from ._uncertainty import UncertaintyWeight, informed_band, uncertainty_weight, weight_grid
 from . import paper
 from . import datasets
 from . import batch
@@ -88,9 +89,9 @@ __all__ = [
     # uncertainty
     "invalidate", "invalidation_curve", "frequency_bounds", "estimate_noise_bound", "InvalidationResult",
     "InvalidationCurve",
-    "ConsistencyCertificate", "InvalidationWitness", "FrequencyBounds", "delay_bound", "delay_weight",
+    "ConsistencyCertificate", "CertifiedExtension", "InvalidationWitness", "FrequencyBounds", "delay_bound", "delay_weight",
     "delay_cover", "DelayCover", "combine_uncertainty", "fit_weight", "WeightFit", "save_weight", "load_weight",
-    "load_weight_samples", "fill_uninformed", "uncertainty_weight", "UncertaintyWeight", "weight_grid",
+    "load_weight_samples", "fill_uninformed", "uncertainty_weight", "UncertaintyWeight", "weight_grid", "informed_band",
     "weight_response", "plot_weight", "check_weight", "WEIGHT_FORMAT",
     # the paper
     "paper",

@@ -233,6 +233,16 @@ def test_cli_uncertainty_end_to_end(tmp_path, capsys):
     rc = main(["uncertainty", str(tmp_path / "m.json"), str(tmp_path / "d.csv"), "--time", "time",
                "--noise-bound", "-1", "-o", str(tmp_path / "x.json")])
     assert rc == 2 and not (tmp_path / "x.json").exists()
+    rc = main(["uncertainty", str(tmp_path / "m.json"), str(tmp_path / "d.csv"), "--time", "time",
+               "--informed", "0.01", "0.001", "-o", str(tmp_path / "x.json")])
+    assert rc == 2 and "--informed" in capsys.readouterr().err and not (tmp_path / "x.json").exists()
+    # the informed band and the rule outside it reach the weight file's provenance
+    rc = main(["uncertainty", str(tmp_path / "m.json"), str(tmp_path / "d.csv"), "--time", "time",
+               "--noise-bound", str(alpha), "--method", "smith-doyle", "--informed", "1e-3", "1e-2",
+               "--uninformed", "grow", "-o", str(tmp_path / "g.json")])
+    assert rc == 0
+    prov = json.loads((tmp_path / "g.json").read_text())["provenance"]
+    assert prov["informed_band_rad_s"] == [1e-3, 1e-2] and prov["uninformed"] == "grow"
 
 
 def test_frequency_bounds_from_confidence_regions():

@@ -66,6 +66,8 @@ UNCERTAINTY_KEYS = {
     "max_samples": (2000, "samples of the time-domain invalidation"),
     "tol": (1e-3, "relative tolerance of the invalidation solver"),
     "max_iter": (20000, "iteration limit of the invalidation solver"),
+    "informed": (None, "band [lo, hi] rad/s where the record carries information (default: from the record)"),
+    "uninformed": ("hold", "the bound outside the informed band: hold or grow"),
     "frequencies": ([], "frequencies [rad/s] at which the summary reports |l_Delta(j omega)|"),
 }
 
@@ -239,6 +241,15 @@ def _uncertainty(table) -> dict | None:
     out["max_samples"] = _number(w + "max_samples", out["max_samples"], integer=True, minimum=50)
     out["tol"] = _number(w + "tol", out["tol"])
     out["max_iter"] = _number(w + "max_iter", out["max_iter"], integer=True, minimum=1)
+    out["uninformed"] = _choice(w + "uninformed", out["uninformed"], ("hold", "grow"))
+    band = out["informed"]
+    if band is not None:
+        if not (isinstance(band, (list, tuple)) and len(band) == 2):
+            raise ConfigError(f"config key 'uncertainty.informed' must be [lo, hi] in rad/s, got {band!r}")
+        band = [_number(w + "informed", b) for b in band]
+        if not band[0] < band[1]:
+            raise ConfigError(f"config key 'uncertainty.informed' must have lo < hi, got {band!r}")
+        out["informed"] = band
     freqs = out["frequencies"]
     if isinstance(freqs, (int, float)) and not isinstance(freqs, bool):
         freqs = [freqs]

@@ -129,7 +129,8 @@ def _uncertainty(res, data, u: dict):
     from .._uncertainty import uncertainty_weight
 
     kw = {k: u[k] for k in ("delay_max", "method", "noise_bound", "noise_rel", "x0", "rule", "order", "max_samples",
-                            "tol", "max_iter")}
+                            "tol", "max_iter", "uninformed")}
+    kw["informed"] = None if u["informed"] is None else tuple(u["informed"])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return uncertainty_weight(res, data, **kw)

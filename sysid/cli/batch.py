@@ -83,12 +83,15 @@ def _precheck(args) -> None:
 def _table_text(df) -> str:
     import pandas as pd
 
+    from ._common import printable
+
     cols = [c for c in ("log", "status", "structure", "order", "fit_mean", "gamma_min", "t_total") if c in df]
     show = df[cols].copy()
     for c in ("fit_mean", "gamma_min", "t_total"):
         if c in show:
             show[c] = pd.to_numeric(show[c], errors="coerce").map(lambda v: "" if v != v else f"{v:.3g}")
-    show["reason"] = df["reason"].fillna("").map(lambda r: r if len(r) <= 70 else r[:67] + "...")
+    show["reason"] = df["reason"].fillna("").map(lambda r: printable(r if len(r) <= 70 else r[:67] + "..."))
+    show["log"] = show["log"].map(printable)
     show = show.rename(columns={"fit_mean": "fit %", "t_total": "time [s]"})
     return show.fillna("").to_string(index=False)
 

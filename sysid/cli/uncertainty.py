@@ -62,6 +62,12 @@ def register(sub) -> None:
     p.add_argument("--max-samples", type=int, default=2000,
                    help="the time-domain invalidation uses at most this many leading samples (its cost grows with "
                         "the square of the record length; default 2000)")
+    p.add_argument("--informed", type=float, nargs=2, metavar=("LO", "HI"),
+                   help="band [rad/s] where the record carries information (default: from the record's length, "
+                        "its highpass prefilter and the Nyquist frequency)")
+    p.add_argument("--uninformed", choices=["hold", "grow"], default="hold",
+                   help="the bound outside the informed band: hold the band-edge value (default) or grow as "
+                        "1/omega (a stated assumption either way; docs/weight-files.md)")
     p.add_argument("--tol", type=float, default=1e-3, help="relative tolerance of the invalidation solver (default 1e-3)")
     p.add_argument("--max-iter", type=int, default=20000, help="iteration limit of the invalidation solver")
     add_output_args(p, help="weight file (.json)")
@@ -126,6 +132,9 @@ def run(args):
         val = getattr(args, name)
         if val is not None and not val >= 0:
             raise ValueError(f"--{name.replace('_', '-')} must be >= 0, got {val}")
+    if args.informed is not None and not (0 < args.informed[0] < args.informed[1]):
+        raise ValueError(f"--informed must be two frequencies 0 < LO < HI [rad/s], got {args.informed[0]:g} "
+                         f"{args.informed[1]:g}")
     if args.max_samples < 50:
         raise ValueError(f"--max-samples must be >= 50, got {args.max_samples}")
     with OutputSet(force=args.force, inputs=[args.model, args.data]) as out:   # all outputs checked first
@@ -172,7 +181,9 @@ def _work(args, out) -> None:
         res = sysid.uncertainty_weight(model, data, delay_max=args.delay_max, method=args.method,
                                        noise_bound=alpha, noise_rel=args.noise_rel, x0=args.x0, rule=args.rule,
                                        order=args.order, omega=omega, max_samples=args.max_samples, tol=args.tol,
-                                       max_iter=args.max_iter, progress=_say)
+                                       max_iter=args.max_iter, uninformed=args.uninformed,
+                                       informed=None if args.informed is None else tuple(args.informed),
+                                       progress=_say)
     _say(res.summary())
     provenance = {"command": "sysid uncertainty", "model_file": str(args.model), "data_file": str(args.data),
                   **res.provenance(), "noise_bound_source": how, "x0_option": args.x0}
