@@ -9,6 +9,7 @@ Every estimator returns a subclass of :class:`EstimationResult` (``model``, ``fi
 * ``_regularise`` -- the empirical-Bayes (TC-kernel) prior on the coefficients and its marginal likelihood;
 * ``_poles`` -- the coordinates of the automatic pole search (every value a stable pole set);
 * ``_varpro`` -- variable projection and the Levenberg-Marquardt refinement of the poles;
+* ``_polecov`` -- the covariance of searched poles and its share of the confidence regions;
 * ``_search`` -- the stage-wise pole search and its criteria;
 * ``_obf`` -- :func:`estimate_obf` and :class:`OBFResult`;
 * ``_subspace`` -- :func:`estimate_subspace` (N4SID, MOESP, CVA) and :class:`SubspaceResult`;

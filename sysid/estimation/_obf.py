@@ -41,9 +41,10 @@ import scipy.linalg
 
 from .._data import as_experiments, jsonable
 from .._errors import DataError, IllConditionedWarning
-from .._util import check_choice, check_int, check_positive, describe
+from .._util import check_bool, check_choice, check_int, check_positive, describe
 from ._basis import _canonical_poles
 from ._lsq import _prepare, _subproblem, feedthrough_label, feedthrough_rows
+from ._polecov import PoleUncertainty, estimate_pole_uncertainty, response_gradient
 from ._poles import _poles_from_groups
 from ._regularise import REGULARIZATIONS, TCPrior, impulse_length, regularised_fit
 from ._result import EstimationResult, FrequencyResponse, check_level, check_omega, default_omega
@@ -205,6 +206,11 @@ def estimate_obf(data, *, poles=None, n_poles=None, structure: str = "per_input"
     the data prefers it (the forward path may give an input a spare pole while another input's poles are still
     unresolved).  The result is refined to convergence.  The search refuses poles slower than
     *max_time_constant* (docs/method.md §5).
+
+    Confidence regions: with automatic poles (``"per_input"``, ``n_repeat=1``), :attr:`OBFResult.cov_poles` holds
+    the covariance of the poles found and :meth:`OBFResult.frequency_response` adds their share to that of the
+    coefficients (delta method; docs/method.md §4.5).  With given poles, a shared basis or ``n_repeat > 1`` the
+    regions are conditional on the poles.
 
     References
     ----------
@@ -428,6 +434,18 @@ def _final_fit(exps, prob, spec, D, tinfo, weights, search_info, auto, regulariz
     ref = exps[0]
     n_u, dt = ref.n_inputs, ref.dt
     theta, cov, sigma2, dof, resid_all, hyper = _coefficients(prob, spec, regularization)
+    poles_in = spec_poles(spec, n_u) if poles_one is None else [np.asarray(p, complex) for p in poles_one]
+    pole_unc, notes = None, []
+    if auto and spec["kind"] == "per_input" and n_repeat > 1:
+        notes.append("the poles were searched for one basis repetition, so their uncertainty is not propagated to "
+                     f"this model of {n_repeat} repetitions: its confidence regions are conditional on the poles "
+                     "and optimistic (docs/method.md §4.5)")
+    elif auto and spec["kind"] == "per_input":
+        try:
+            pole_unc = estimate_pole_uncertainty(prob, spec, theta, sigma2)
+        except (np.linalg.LinAlgError, ValueError) as exc:
+            notes.append(f"the uncertainty of the searched poles could not be computed ({exc}); the confidence "
+                         "regions are conditional on the poles and optimistic")
     nb = n_basis(spec, n_u)
     p_model = nb + prob.n_feed
     feed = theta[:, nb:p_model].copy() if prob.feed else None
@@ -438,7 +456,6 @@ def _final_fit(exps, prob, spec, D, tinfo, weights, search_info, auto, regulariz
     Yk = prob.Y[keep]
     fitp = 100.0 * (1.0 - np.linalg.norm(resid_all[keep], axis=0) /
                     np.maximum(np.linalg.norm(Yk - Yk.mean(axis=0), axis=0), 1e-300))
-    poles_in = spec_poles(spec, n_u) if poles_one is None else [np.asarray(p, complex) for p in poles_one]
     step = {"step": "estimate_obf", "structure": spec["kind"],
             "poles_real": [np.real(p).tolist() for p in poles_in],
             "poles_imag": [np.imag(p).tolist() for p in poles_in], "n_repeat": n_repeat,
@@ -456,7 +473,7 @@ def _final_fit(exps, prob, spec, D, tinfo, weights, search_info, auto, regulariz
                      search=search_info, nuisance_params=theta[:, p_model:].copy(), weights=weights,
                      experiment_bounds=prob.bounds.copy(), structure=spec["kind"], feedthrough_params=feed,
                      regularization=regularization, dof=dof, hyperparameters=hyper,
-                     feedthrough_outputs=prob.feed_rows.copy(), _spec=spec)
+                     feedthrough_outputs=prob.feed_rows.copy(), notes=notes, _spec=spec, _pole_unc=pole_unc)
 
 
 # ---------------------------------------------------------------------------------------------- result
@@ -482,7 +499,8 @@ class OBFResult(EstimationResult):
         Which outputs have direct terms.
     cov_params : ndarray (n_outputs, p, p)
         Covariance of each output's model coefficients ``[params | feedthrough_params]`` (conditional on the
-        poles; posterior covariance when regularised).
+        poles; posterior covariance when regularised).  With searched poles, :attr:`cov_poles` holds the poles'
+        covariance and :meth:`frequency_response` combines both (docs/method.md §4.5).
     noise_variance : ndarray (n_outputs,)
         Residual variance per output (corrected by the effective number of parameters).
     dof : ndarray (n_outputs,)
@@ -521,6 +539,7 @@ class OBFResult(EstimationResult):
     dof: np.ndarray | None = None
     hyperparameters: list | None = None
     _spec: dict = field(default_factory=dict)
+    _pole_unc: PoleUncertainty | None = None
 
     def with_notes(self, notes) -> "OBFResult":
         """A copy with *notes* added (warnings found after the fit, e.g. on held-out data)."""
@@ -553,6 +572,14 @@ class OBFResult(EstimationResult):
         return "; direct feedthrough on " + ", ".join(o for o, r in zip(self.outputs, rows) if r)
 
     @property
+    def cov_poles(self) -> np.ndarray | None:
+        """Covariance of the searched poles, as the ``z^-1`` denominator coefficients of their groups (per input,
+        each complex pair and each pair of real poles ``1 + a1 q^-1 + a0 q^-2``, an odd real pole ``1 + a1 q^-1``;
+        input-major, ``(a1, a0)`` per group); ``None`` for poles given by the caller, a shared basis or a repeated
+        basis (``n_repeat > 1``), whose regions are conditional on the poles (docs/method.md §4.5)."""
+        return None if self._pole_unc is None else self._pole_unc.cov.copy()
+
+    @property
     def n_iterations(self) -> int:
         return int(self.search.get("n_iter", 0))
 
@@ -560,32 +587,43 @@ class OBFResult(EstimationResult):
         """Basis poles per input in rad/s (``log(xi) / dt``)."""
         return [np.log(p.astype(complex)) / self.dt for p in self.poles]
 
-    def frequency_response(self, omega=None, *, level: float = 0.95) -> FrequencyResponse:
+    def frequency_response(self, omega=None, *, level: float = 0.95,
+                           pole_uncertainty: bool = True) -> FrequencyResponse:
         """Frequency response at *omega* [rad/s] (default :func:`default_omega` of the model) with pointwise
         ``level`` confidence regions.
 
         ``G_ij(e^{j omega dt}) = (L_ij^T V_j(e^{j omega dt}) + D_ij) e^{-j omega d_ij dt}`` is linear in the
-        coefficients, so ``Cov(Re G, Im G) = [Re v, Im v]^T Cov(theta_i) [Re v, Im v]`` exactly for fixed poles
-        (docs/method.md §4).
+        coefficients, so for given poles ``Cov(Re G, Im G) = [Re v, Im v]^T Cov(theta_i) [Re v, Im v]`` exactly.
+        When the poles were searched (:attr:`cov_poles` is not ``None``) and *pole_uncertainty* is true (default),
+        the poles' share is added by the delta method: ``g^T Cov(a) g`` with ``g`` the derivative of the response
+        of the coefficient fit with respect to the pole coordinates (docs/method.md §4.5).  With
+        ``pole_uncertainty=False`` the regions are conditional on the poles.
         """
         from scipy.stats import norm
 
         omega = default_omega(self.model) if omega is None else check_omega(omega)
         level = check_level(level)
         n_y, n_u = len(self.outputs), len(self.inputs)
-        V = responses(self._spec, n_u, self.feedthrough_params is not None, np.exp(1j * omega * self.dt))
+        z = np.exp(1j * omega * self.dt)
+        V = responses(self._spec, n_u, self.feedthrough_params is not None, z)
         coef = self.params if self.feedthrough_params is None else np.hstack([self.params,
                                                                               self.feedthrough_params])
+        nb = self.params.shape[1]
+        pu = self._pole_unc if check_bool("pole_uncertainty", pole_uncertainty) else None
         G = np.zeros((len(omega), n_y, n_u), complex)
         C = np.zeros((len(omega), n_y, n_u, 2, 2))
         for i in range(n_y):
             for j in range(n_u):
                 v = V[j] * np.exp(-1j * omega * self.dt * self.delays[i, j])[:, None]
+                if pu is not None:
+                    g = response_gradient(pu, i, j, v, z, v[:, :nb] @ coef[i, :nb])
+                    M = np.stack([g.real, g.imag], axis=-1)
+                    C[:, i, j] = np.einsum("kna,nm,kmb->kab", M, pu.cov, M)
                 nz = np.flatnonzero(np.any(v != 0, axis=0))
                 v = v[:, nz]
                 G[:, i, j] = v @ coef[i, nz]
                 M = np.stack([v.real, v.imag], axis=-1)          # (n_omega, n, 2)
-                C[:, i, j] = np.einsum("kna,nm,kmb->kab", M, self.cov_params[i][np.ix_(nz, nz)], M)
+                C[:, i, j] += np.einsum("kna,nm,kmb->kab", M, self.cov_params[i][np.ix_(nz, nz)], M)
         mag = np.abs(G)
         u = np.stack([G.real, G.imag], axis=-1) / np.maximum(mag, 1e-300)[..., None]
         var_mag = np.einsum("...a,...ab,...b->...", u, C, u)

@@ -63,7 +63,8 @@ class FrequencyResponse:
         Frequencies [rad/s].
     response : ndarray complex (n_omega, n_outputs, n_inputs)
     cov : ndarray (n_omega, n_outputs, n_inputs, 2, 2) or None
-        Covariance of ``(Re G, Im G)`` (delta method, exact for fixed poles: G is linear in the coefficients).
+        Covariance of ``(Re G, Im G)`` (exact for given poles: G is linear in the coefficients; for a GOBF model with
+        searched poles it includes their share by the delta method, docs/method.md §4.5).
     level : float
         Confidence level of :attr:`lower` / :attr:`upper` and :meth:`contains`.
     lower, upper : ndarray (n_omega, n_outputs, n_inputs)
