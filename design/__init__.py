@@ -12,6 +12,8 @@ controller achievable under the specifications, then the PI controller that beha
   where the PI structure can meet it, otherwise direct certification and refinement on the closed-loop criteria.
 * :func:`check` -> :class:`CheckResult` -- one report of a closed loop: poles and a multivariable argument check,
   set-point steps, ISE, peak |u|, ``sigma_max(T) |l|`` on a dense grid, sensitivity peaks, largest delay tolerated.
+* :class:`LoopSpec` -- the closed-loop specifications stated once (``u_max``, coupling weight, margin, time grid,
+  check grid, decay rate, settling tolerance), taken by ``spec=`` of all three functions above.
 * :func:`design_grids` -> :class:`DesignGrids` -- the default grids (set-point steps, design and fit frequencies,
   dense check, Youla basis range, decay guard), derived from the plant's time scales: its slowest and fastest poles,
   its dead time, the frequency where the uncertainty bound reaches 1, and ``pi / dt`` for a sampled plant
@@ -31,6 +33,8 @@ from ._check import CheckResult, check, nyquist_count
 from ._grids import PAPER_TABLE1, DesignGrids, design_grids, plant_time_scales
 from ._qparam import QBasis, QParamResult, qparam_design
 from ._pi import PIResult, pi_statespace, reduce_pi
+from ._spec import LoopSpec
 
 __all__ = ["qparam_design", "QParamResult", "QBasis", "reduce_pi", "PIResult", "pi_statespace", "check",
-           "CheckResult", "nyquist_count", "design_grids", "plant_time_scales", "DesignGrids", "PAPER_TABLE1"]
+           "CheckResult", "nyquist_count", "design_grids", "plant_time_scales", "DesignGrids", "PAPER_TABLE1",
+           "LoopSpec"]

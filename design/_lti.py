@@ -433,3 +433,130 @@ def extend_grid(omega, side: str, *, decades: float = 2.0, limit=None):
 def spectral_abscissa(A) -> float:
     return float(np.max(np.linalg.eigvals(A).real)) if A.size else -np.inf
 
+
+
+def horizon(poles, t_end: float, settle_tol: float) -> float:
+    """Step horizon set by the slowest closed-loop mode: ``max(t_end, ln(1 / settle_tol) / sigma)`` with
+    ``sigma = -max Re(poles)`` (inf for a loop that is not asymptotically stable)."""
+    if len(poles) == 0:
+        return float(t_end)
+    sigma = -float(np.max(np.real(poles)))
+    if sigma <= 0:
+        return np.inf
+    return float(max(t_end, np.log(1.0 / settle_tol) / sigma))
+
+
+def tail_states(A, B, x0, t0: float, t_end: float, *, per_doubling: int = 64):
+    """Exact states of a unit-step response beyond *t0* up to *t_end*, from ``x(t0) = x0`` (n, m).
+
+    The tail is cut into doubling segments ``[t, 2 t]`` (the last one ends at *t_end*), each sampled uniformly
+    with *per_doubling* steps and propagated by its own zero-order hold (exact for a step).  Returns
+    ``(t, X)`` without the point *t0*: times (n_tail,) and states (n_tail, n, m).
+    """
+    times, states = [], []
+    x = np.array(x0, dtype=float)
+    t = float(t0)
+    while t < t_end * (1 - 1e-12):
+        stop = min(2.0 * t, t_end)
+        h = (stop - t) / per_doubling
+        Phi, Gam = zoh(A, B, h)
+        for i in range(1, per_doubling + 1):
+            x = Phi @ x + Gam
+            times.append(t + i * h)
+            states.append(x.copy())
+        t = stop
+    if not times:
+        return np.zeros(0), np.zeros((0,) + np.shape(x0))
+    return np.asarray(times), np.asarray(states)
+
+
+def _sign_change_intervals(dV):
+    """``(n, i, k)`` of the intervals ``[t_n, t_{n+1}]`` on which the derivative samples *dV* change sign."""
+    s = np.sign(dV)
+    return np.argwhere(s[:-1] * s[1:] < 0)
+
+
+def located_peak(A, B, C, D, t, X, *, max_refine: int = 400):
+    """``max |C x(t) + D|`` of unit-step responses over the whole interval ``[t_0, t_end]``, not just the samples.
+
+    *t* (n,) increasing, *X* (n, n_x, m) the exact states at *t* (``x' = A x + B`` for each step).  The output's
+    derivative ``C (A x + B)`` is exact at the samples; wherever it changes sign between two samples the extremum
+    inside is located by root finding on the exact derivative (``x(t_n + tau)`` by the zero-order hold from the
+    sample).  Returns ``(peak, t_peak, (i, k))``.  An interval whose derivative changes sign twice is seen by its
+    end values only; :func:`peak_remainder_bound` bounds what that can hide on a uniform grid.
+    """
+    import scipy.optimize
+
+    V = np.einsum("ij,njk->nik", C, X) + D[None]
+    dX = np.einsum("ij,njk->nik", A, X) + B[None]
+    dV = np.einsum("ij,njk->nik", C, dX)
+    aV = np.abs(V)
+    n0, i0, k0 = np.unravel_index(int(np.argmax(aV)), aV.shape)
+    best = (float(aV[n0, i0, k0]), float(t[n0]), (int(i0), int(k0)))
+    cand = _sign_change_intervals(dV)
+    if cand.size == 0:
+        return best
+    # largest end values first; an interior extremum exceeds its end values by at most about h |u'|
+    h = np.diff(t)
+    reach = np.maximum(aV[cand[:, 0], cand[:, 1], cand[:, 2]], aV[cand[:, 0] + 1, cand[:, 1], cand[:, 2]]) + \
+        h[cand[:, 0]] * np.maximum(np.abs(dV[cand[:, 0], cand[:, 1], cand[:, 2]]),
+                                   np.abs(dV[cand[:, 0] + 1, cand[:, 1], cand[:, 2]]))
+    order = np.argsort(-reach)
+    for idx in order[:max_refine]:
+        n, i, k = (int(v) for v in cand[idx])
+        if reach[idx] <= best[0]:
+            break
+        x0 = X[n, :, k]
+        Bk = B[:, [k]]
+
+        def state(tau, x0=x0, Bk=Bk):
+            Phi, Gam = zoh(A, Bk, tau)
+            return Phi @ x0 + Gam[:, 0]
+
+        def deriv(tau, i=i, Bk=Bk):
+            return float(C[i] @ (A @ state(tau) + Bk[:, 0]))
+
+        try:
+            tau = scipy.optimize.brentq(deriv, 0.0, h[n], xtol=1e-12 * max(h[n], 1.0), maxiter=100)
+        except ValueError:
+            continue
+        val = abs(float(C[i] @ state(tau) + D[i, k]))
+        if val > best[0]:
+            best = (val, float(t[n] + tau), (i, k))
+    return best
+
+
+def peak_remainder_bound(A, B, C, X, h: float) -> float:
+    """Upper bound on how far ``|C x(t) + D|`` can rise above the larger end value of any interval of a uniform grid.
+
+    On ``[t_n, t_n + h]`` the output deviates from its chord by at most ``h^2 / 8 max |y''|``, and
+    ``y'' = C A x'(t)``, ``x'(t_n + tau) = e^{A tau} x'(t_n)``, ``||e^{A tau}|| <= e^{mu(A) tau}`` with ``mu`` the
+    logarithmic norm (largest eigenvalue of ``(A + A^T) / 2``).  So the bound is
+    ``h^2 / 8 max_i ||C_i A|| max_n ||x'(t_n)|| e^{max(mu, 0) h}``.
+    """
+    if X.shape[0] == 0 or A.size == 0:
+        return 0.0
+    mu = float(np.max(np.linalg.eigvalsh(0.5 * (A + A.T))))
+    dX = np.einsum("ij,njk->nik", A, X) + B[None]
+    nx = float(np.max(np.linalg.norm(dX, axis=1)))
+    ca = float(np.max(np.linalg.norm(C @ A, axis=1)))
+    with np.errstate(over="ignore"):
+        return float(h * h / 8.0 * ca * nx * np.exp(max(mu, 0.0) * h))
+
+
+def loop_dc(A, B, Cy, Dy):
+    """``T(0)`` and ``S(0) = I - T(0)`` of a stable closed loop in closed form: ``T(0) = Dy - Cy A^-1 B``."""
+    T0 = Dy - Cy @ np.linalg.solve(A, B) if A.size else Dy.copy()
+    return T0, np.eye(T0.shape[0]) - T0
+
+
+def weight_at_dc(W) -> float:
+    """``|l(0)|`` of a :class:`Weight`: the model's gain at s = 0, or the lowest sample of a sampled bound (held
+    constant below its range)."""
+    if W.model is not None:
+        ss = to_statespace(W.model)
+        A, B, C, D = (np.asarray(m, dtype=float) for m in (ss.A, ss.B, ss.C, ss.D))
+        if A.size and np.min(np.abs(np.linalg.eigvals(A))) < 1e-300:
+            return np.inf
+        return float(abs((D - C @ np.linalg.solve(A, B))[0, 0])) if A.size else float(abs(D[0, 0]))
+    return float(W.mag[0])

@@ -45,6 +45,8 @@ from ._grids import DesignGrids, resolve_grids
 from ._lti import (as_weight, check_continuous_model, check_omega, check_plant, check_scaling, closed_loop,
                    coupling_matrix, foh_matrix, loop_freq, scale_controller, scale_plant, sigma_max, step_states)
 from ._lti import check_time_grid as _check_tgrid
+from ._qparam import _solve, check_weight_admits_rs
+from ._spec import as_spec
 
 __all__ = ["reduce_pi", "PIResult", "pi_statespace"]
 
@@ -90,6 +92,8 @@ class PIResult:
         Whether the returned PI satisfies Enns' condition (``enns_index < 1``).
     stage : str
         ``"enns-constrained fit"``, ``"fit"`` or ``"refined"`` (what produced :attr:`controller`).
+    method : str
+        ``"reduced"`` (an approximation of K0) or ``"tuned"`` (refined on the closed-loop criteria; property).
     fit_cost : float
         ``sum_k ||Wu (K - K0) Wy||_F^2`` of the returned PI on :attr:`omega` (``fit_cost_fit`` for the fit).
     check, check_fit, check_K0, reference_check : CheckResult
@@ -133,6 +137,14 @@ class PIResult:
             return self.ki / self.kp
 
     @property
+    def method(self) -> str:
+        """``"reduced"`` when the PI is the frequency-response approximation of K0 (with or without Enns'
+        constraint), ``"tuned"`` when its 8 parameters were refined on the closed-loop criteria (ISE, ``|u|``,
+        robust stability, decay rate): then it is a closed-loop tuning started from the approximation, not a
+        reduction of K0."""
+        return "tuned" if self.stage == "refined" else "reduced"
+
+    @property
     def poles(self) -> np.ndarray:
         return self.check.poles
 
@@ -154,7 +166,8 @@ class PIResult:
 
     def as_dict(self) -> dict:
         d = {
-            "units": self.units, "stage": self.stage, "weights": self.weights, "stability": self.stability,
+            "units": self.units, "method": self.method, "stage": self.stage, "weights": self.weights,
+            "stability": self.stability, "max_real_pole": float(self.check.spectral_abscissa),
             "kp": self.kp.tolist(), "ki": self.ki.tolist(), "a": self.a.tolist(),
             "kp_scaled": self.kp_scaled.tolist(), "ki_scaled": self.ki_scaled.tolist(),
             "enns_index": self.enns_index, "enns_index_fit": self.enns_index_fit,
@@ -182,8 +195,10 @@ class PIResult:
         kp = np.array2string(self.kp, precision=4, suppress_small=False)
         a = np.array2string(self.a, precision=4)
         lines = [
-            f"PI reduction ({self.units}); weights {self.weights!r}, stability {self.stability!r}; "
-            f"result from: {self.stage}",
+            (f"PI tuned in closed loop (method 'tuned': SLSQP on ISE, |u|, robust stability and decay rate, started "
+             f"from the approximation of K0; not a reduction of K0) ({self.units})" if self.method == "tuned" else
+             f"PI reduced from K0 (method 'reduced': frequency-response approximation, eqs. 13-16) ({self.units})"),
+            f"  weights {self.weights!r}, stability {self.stability!r}; result from: {self.stage}",
             f"  K_ij(s) = kp_ij (s + a_ij)/s, unscaled: kp = {kp.replace(chr(10), '')}, a = {a.replace(chr(10), '')}",
             f"  Enns index max sigma(S0 G (K - K0)) on [{self.enns_omega[0]:.3g}, {self.enns_omega[-1]:.3g}] rad/s: "
             f"fit {self.enns_index_fit:.3g}, returned PI {self.enns_index:.3g}"
@@ -202,6 +217,8 @@ class PIResult:
             lines.append(f"  ISE ratio to K0: {self.check.ise / self.check_K0.ise:.3f}")
         if self.grids is not None:
             lines.append(f"  {self.grids.describe()}")
+        for n in self.refine_info.get("solver_notes", []):
+            lines.append(f"  note (solver): {n}")
         seen = set()
         for c in (self.check_K0, self.check_fit, self.check, self.reference_check):
             for n in ([] if c is None else c.notes):
@@ -257,9 +274,9 @@ def _unvecF(v, p, q):
 
 
 def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scaling=None, weight=None,
-              u_max=2.0, coupling_weight=0.5, margin=0.02, enns_margin=0.02, enns_omega=None, refine="auto",
+              u_max=None, coupling_weight=None, margin=None, enns_margin=0.02, enns_omega=None, refine="auto",
               time_grid=None, check_time_grid=None, dense_omega=None, min_decay=None, reference=None,
-              solver=None, max_refine_iterations=200, preset=None) -> PIResult:
+              solver=None, max_refine_iterations=200, preset=None, spec=None) -> PIResult:
     """PI controller ``K_p + K_i/s`` per element approximating K0 in the closed loop (paper eqs. 13-16).
 
     Parameters
@@ -331,6 +348,12 @@ def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scali
     t_start = time.perf_counter()
     from ._qparam import QParamResult
 
+    if spec is None and isinstance(K0, QParamResult) and K0.spec is not None:
+        # the design's specifications, stated once (its time grid comes with K0 below, as K0.t)
+        spec = dataclasses.replace(K0.spec, time_grid=None)
+    spec = as_spec(spec, u_max=u_max, coupling_weight=coupling_weight, margin=margin, check_omega=dense_omega,
+                   decay_rate=min_decay, time_grid=time_grid)
+    dense_omega, min_decay, time_grid = spec.check_omega, spec.decay_rate, spec.time_grid
     explicit = any(v is not None for v in (omega, time_grid, check_time_grid, dense_omega, min_decay))
     if isinstance(K0, QParamResult):
         # the design's own grids and scaling, unless given
@@ -359,12 +382,13 @@ def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scali
     stability = check_choice("stability", stability, {"enns", "direct", "none"})
     if refine not in ("auto", True, False):
         raise ValueError(f"refine must be 'auto', True or False, got {describe(refine)}")
-    u_max = check_positive("u_max", u_max)
-    cw = check_nonnegative("coupling_weight", coupling_weight)
-    margin = check_nonnegative("margin", margin)
+    u_max = check_positive("u_max", spec.u_max)
+    cw = check_nonnegative("coupling_weight", spec.coupling_weight)
+    margin = check_nonnegative("margin", spec.margin)
     enns_margin = check_nonnegative("enns_margin", enns_margin)
     W = as_weight(weight)
     grids = resolve_grids(preset, plant, W)
+    check_weight_admits_rs(W, grids, "reduce_pi")
     omega_limit = grids.omega_limit if dt is None else np.pi / dt
     min_decay = check_nonnegative("min_decay", grids.min_decay if min_decay is None else min_decay)
     w_fit = grids.freq_grid() if omega is None else check_omega("omega", omega, None)
@@ -379,7 +403,7 @@ def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scali
     K0s = scale_controller(K0m, L, R, "K0")
     # K0's check first: its dense grid (extended if K0's largest sigma(T)|l| is at an end) serves every later step
     check_K0 = evaluate_loop(Gs, K0s, name="K0", weight=W, t=t_chk, omega=w_dense, coupling_weight=cw, units=units,
-                             omega_limit=omega_limit)
+                             omega_limit=omega_limit, settle_tol=spec.settle_tol)
     w_dense = check_K0.omega
 
     # ---- frequency data ---------------------------------------------------------------------------------------
@@ -473,14 +497,7 @@ def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scali
         idx = sub
         for _ in range(6):
             pr = cp.Problem(cp.Minimize(gam), enns_cons(idx, gam))
-            try:
-                with warnings.catch_warnings():
-                    warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)
-                    pr.solve(solver=solver)
-            except cp.error.SolverError as exc:
-                raise SolverError(f"reduce_pi: the Enns-index programme failed ({solver}: {exc})") from None
-            if pr.status not in ("optimal", "optimal_inaccurate"):
-                raise SolverError(f"reduce_pi: the Enns-index programme returned status {pr.status!r}")
+            _solve_checked(pr, solver, "the Enns-index programme", info)
             th_min = np.asarray(th.value, float)
             th_min_start = th_min
             kp_, ki_ = params_to_k(th_min)
@@ -496,11 +513,7 @@ def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scali
             bound = 1 - enns_margin
             for _ in range(6):
                 pr = cp.Problem(cp.Minimize(cp.sum_squares(Ar @ th - br)), enns_cons(idx, bound))
-                with warnings.catch_warnings():
-                    warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)
-                    pr.solve(solver=solver)
-                if pr.status not in ("optimal", "optimal_inaccurate"):
-                    raise SolverError(f"reduce_pi: the Enns-constrained fit returned status {pr.status!r}")
+                _solve_checked(pr, solver, "the Enns-constrained fit", info)
                 theta_c = np.asarray(th.value, float)
                 kp_, ki_ = params_to_k(theta_c)
                 dK = kp_[None] + ki_[None] / se[:, None, None] - K0e
@@ -513,7 +526,8 @@ def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scali
             stage = "enns-constrained fit"
 
     kp_s, ki_s = params_to_k(theta)
-    chk_kw = dict(weight=W, t=t_chk, omega=w_dense, coupling_weight=cw, units=units, omega_limit=omega_limit)
+    chk_kw = dict(weight=W, t=t_chk, omega=w_dense, coupling_weight=cw, units=units, omega_limit=omega_limit,
+                  settle_tol=spec.settle_tol)
     check_fit = evaluate_loop(Gs, pi_statespace(kp_s, ki_s), name=f"PI ({stage})", **chk_kw)
     enns_stage = enns(kp_s, ki_s)
     fit_cost_stage = fit_cost(theta)
@@ -545,7 +559,7 @@ def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scali
             rinfo["start"] = label
             info["refine_runs"].append(rinfo)
             kp_r, ki_r = params_to_k(theta_r)
-            chk_r = evaluate_loop(Gs, pi_statespace(kp_r, ki_r), name="PI (refined)", **chk_kw)
+            chk_r = evaluate_loop(Gs, pi_statespace(kp_r, ki_r), name="PI (tuned)", **chk_kw)
             if merit(chk_r) > best[0]:
                 best = (merit(chk_r), theta_r, "refined", chk_r)
             if meets(chk_r):
@@ -582,6 +596,29 @@ def reduce_pi(plant, K0, *, omega=None, weights="paper", stability="enns", scali
                     units=units, weights=weights, stability=stability, u_max=u_max, margin=margin,
                     time=time.perf_counter() - t_start, refine_info=info,
                     grids=_grids_used(grids, t_ref, w_fit, w_dense, min_decay, explicit))
+
+
+def _solve_checked(problem, solver, what: str, info: dict) -> str:
+    """Solve a convex programme of the reduction with *solver*, then SCS where *solver* ends other than
+    ``"optimal"``.  An end that is still not optimal but has a solution is recorded in ``info["solver_notes"]``
+    with its status (the PI it gives is evaluated exactly afterwards, so its figures hold; only its optimality is
+    in doubt); no solution at all is a :class:`sysid.SolverError` naming the statuses."""
+    import cvxpy as cp
+
+    tried = []
+    for sv in dict.fromkeys([solver, "SCS"]):
+        if sv not in cp.installed_solvers():
+            continue
+        st = _solve(problem, sv, {})
+        tried.append(f"{sv}: {st}")
+        if st == "optimal":
+            return st
+    if problem.variables()[0].value is None or not str(problem.status).startswith("optimal"):
+        raise SolverError(f"reduce_pi: {what} failed ({'; '.join(tried)})")
+    info.setdefault("solver_notes", []).append(
+        f"{what} ended '{problem.status}' ({'; '.join(tried)}): its result is used, and evaluated exactly, but it "
+        "may not be the optimum")
+    return problem.status
 
 
 def _grids_used(grids: DesignGrids, t, w_fit, w_dense, min_decay, explicit: bool) -> DesignGrids:

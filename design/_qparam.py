@@ -19,7 +19,16 @@ analytic basis gives u exactly), and robust stability ``sigma_max(T(j w_m)) |l(j
 imposed exactly (``method="sdp"``: real 2n x 2n embedding, ``cvxpy.sigma_max``) or by the paper's sequence of QPs
 with Kelley cutting planes ``Re(u_1^H T(x) v_1) <= c_m`` (``method="cuts"``; Völker & Engell 2004/2005).  After each
 solve the robust-stability index is evaluated on a dense grid and the worst dense frequencies are added to the
-design grid until it holds there too.
+design grid until it holds there too; the input between the samples (maxima located on the exact derivative of the
+analytic basis) adds its instants to the actuator rows until the continuous-time ``|u|`` holds the bound.
+
+Steady state (on by default, ``integral_action=True``): ``G(0) Q(0) = I`` (offset-free set-point tracking), every
+closed-loop pole at or left of ``-decay_rate`` (basis functions slower than it are not used), and the set-point error
+within ``settle_tol`` beyond the time grid until the slowest mode allowed has decayed (where the ISE does not look).
+
+Stages of :func:`qparam_design`: inputs (validation, grids, scaled plant), basis (affine maps, least-squares ISE,
+actuator rows), constraints (named groups), solve (the working-set refinement, :class:`_Solve`), realise (Q, K0),
+check (:func:`design.check` on the realised loop).
 
 Grids and basis range (``docs/method.md`` §12.2): by default they follow the plant's time scales
 (:func:`design.design_grids`: steps over ten slowest time constants plus the dead time, basis poles and design
@@ -51,7 +60,8 @@ from ._check import CheckResult, evaluate_loop, loop_units, plot_steps, steps_da
 from ._grids import DesignGrids, resolve_grids
 from ._lti import (as_weight, check_omega, check_plant, check_scaling, check_time_grid, coupling_matrix,
                    entrywise_statespace, extend_grid, foh_matrix, scale_plant, sigma_max, step_states,
-                   unscale_controller)
+                   unscale_controller, weight_at_dc, zoh)
+from ._spec import LoopSpec, as_spec
 
 __all__ = ["qparam_design", "QParamResult", "QBasis"]
 
@@ -92,6 +102,16 @@ class QBasis:
         out[:, 1] = 1.0
         w = self.poles[1:]
         out[:, 2:] = -np.expm1(-np.outer(t, w))
+        return out
+
+    def step_derivative(self, t) -> np.ndarray:
+        """Time derivatives of the step responses (the impulse responses after t = 0), shape ``(len(t), nb)``."""
+        t = np.asarray(t, dtype=float)
+        out = np.empty((t.size, self.nb))
+        out[:, 0] = np.exp(-self.eps * t)
+        out[:, 1] = 0.0
+        w = self.poles[1:]
+        out[:, 2:] = w[None, :] * np.exp(-np.outer(t, w))
         return out
 
     def freq(self, omega) -> np.ndarray:
@@ -243,31 +263,57 @@ def _blocks(A):
     return [np.flatnonzero(lab == c) for c in range(ncomp)]
 
 
+def _augmented(Ag, Bg, basis: QBasis):
+    """One system per plant column: states ``[x_q (nq); x_G copy for each basis function l (nb * ng)]``, driven by
+    a unit step, whose copy l is ``G_col q_l`` (``(Aa, Ba)``)."""
+    nb = basis.nb
+    a, b, c, d = basis.realisation()
+    nq, ng = a.shape[0], Ag.shape[0]
+    n = nq + nb * ng
+    Aa = np.zeros((n, n))
+    Ba = np.zeros((n, 1))
+    Aa[:nq, :nq] = a
+    Ba[:nq, 0] = b
+    for l in range(nb):
+        sl = slice(nq + l * ng, nq + (l + 1) * ng)
+        Aa[sl, sl] = Ag
+        Aa[sl, :nq] = np.outer(Bg, c[l])        # G driven by q_l's output c_l x_q + d_l r
+        Ba[sl, 0] = Bg * d[l]
+    return Aa, Ba
+
+
+def _sigma_from_states(X, Cg, nq, ng, nb):
+    """``(n_t, n_y, nb)`` outputs of the nb plant copies from augmented states X (n_t, n)."""
+    return np.stack([X[:, nq + l * ng:nq + (l + 1) * ng] @ Cg.T for l in range(nb)], axis=2)
+
+
+def sigma_at(Gs_cols, Gs, basis: QBasis, times) -> np.ndarray:
+    """Step responses of ``G_ij q_l`` at arbitrary times (exact: zero-order hold over each whole time), shape
+    ``(n_times, n_y, n_u, nb)``; used for the set-point error far beyond the design's time grid."""
+    times = np.asarray(times, dtype=float)
+    nq = basis.realisation()[0].shape[0]
+    sig = np.zeros((times.size, Gs.noutputs, Gs.ninputs, basis.nb))
+    for j, (Ag, Bg, Cg) in enumerate(Gs_cols):
+        Aa, Ba = _augmented(Ag, Bg, basis)
+        X = np.stack([zoh(Aa, Ba, float(tk))[1][:, 0] for tk in times])
+        sig[:, :, j, :] = _sigma_from_states(X, Cg, nq, Ag.shape[0], basis.nb)
+    Dg = np.asarray(Gs.D, dtype=float)
+    if np.any(Dg):
+        sig += Dg[None, :, :, None] * basis.step(times)[:, None, None, :]
+    return sig
+
+
 def affine_maps(Gs_cols, Gs, basis: QBasis, t, omega, h) -> AffineMaps:
     """Build :class:`AffineMaps` for the scaled plant (its column realisations) on time grid *t*, frequencies *omega*."""
     nb = basis.nb
-    a, b, c, d = basis.realisation()
-    nq = a.shape[0]
+    nq = basis.realisation()[0].shape[0]
     ny = Gs.noutputs
     nu = Gs.ninputs
     sigma = np.zeros((t.size, ny, nu, nb))
     for j, (Ag, Bg, Cg) in enumerate(Gs_cols):
-        ng = Ag.shape[0]
-        # one augmented system per column: states [x_q (nq); x_G copy for each basis function l (nb * ng)]
-        n = nq + nb * ng
-        Aa = np.zeros((n, n))
-        Ba = np.zeros((n, 1))
-        Aa[:nq, :nq] = a
-        Ba[:nq, 0] = b
-        for l in range(nb):
-            sl = slice(nq + l * ng, nq + (l + 1) * ng)
-            Aa[sl, sl] = Ag
-            Aa[sl, :nq] = np.outer(Bg, c[l])        # G driven by q_l's output c_l x_q + d_l r
-            Ba[sl, 0] = Bg * d[l]
+        Aa, Ba = _augmented(Ag, Bg, basis)
         X = step_states(Aa, Ba, t.size, h)[:, :, 0]   # (n_t, n)
-        for l in range(nb):
-            sl = slice(nq + l * ng, nq + (l + 1) * ng)
-            sigma[:, :, j, l] = X[:, sl] @ Cg.T
+        sigma[:, :, j, :] = _sigma_from_states(X, Cg, nq, Ag.shape[0], nb)
         # a direct feedthrough of G (rare for process models) adds D_ij s_l(t)
     Dg = np.asarray(Gs.D, dtype=float)
     s = basis.step(t)
@@ -328,7 +374,14 @@ class QParamResult:
         from them when given this result.
     dt : float or None
         Sample time of a sampled plant (designed on its continuous-time equivalent), else None.
-    status, solver, method, n_solves, n_cuts, solve_time, time : diagnostics of the optimisation.
+    u_peak_continuous, t_u_peak : float
+        ``max |u(t)|`` of the continuous-time input (the analytic basis: the maxima between samples located by root
+        finding on the exact derivative, over the grid and beyond it to the slowest mode's decay), and where.
+    integral_action, decay_rate, spec : the steady-state requirements and specifications used;
+        :attr:`max_real_pole` is the largest real part of the closed-loop poles [rad/s].
+    status, solver, method, n_solves, n_cuts, solve_time, time : diagnostics of the optimisation; ``status`` is
+        ``"optimal"`` (an inaccurate solve is re-solved with other settings or raised as a
+        :class:`sysid.SolverError` with its status, never accepted).
     """
 
     controller: control.StateSpace
@@ -364,6 +417,16 @@ class QParamResult:
     history: list = field(default_factory=list)
     grids: DesignGrids | None = None
     dt: float | None = None
+    u_peak_continuous: float | None = None
+    t_u_peak: float | None = None
+    integral_action: bool = False
+    decay_rate: float = 0.0
+    spec: LoopSpec | None = None
+
+    @property
+    def max_real_pole(self) -> float:
+        """Largest real part of the closed-loop poles [rad/s] (every one is ``<= -decay_rate``)."""
+        return float(self.check.spectral_abscissa)
 
     @property
     def stable(self) -> bool:
@@ -384,6 +447,11 @@ class QParamResult:
             "plant_dt": self.dt,
             "check_notes": list(self.check.notes),
             "solver_notes": self.solver_notes,
+            "u_peak_continuous": self.u_peak_continuous, "t_u_peak": self.t_u_peak,
+            "integral_action": self.integral_action, "decay_rate": self.decay_rate,
+            "max_real_pole": self.max_real_pole, "t_horizon": self.check.t_horizon,
+            "e_horizon": self.check.e_horizon, "ise_horizon": self.check.ise_horizon,
+            "spec": None if self.spec is None else self.spec.as_dict(),
         }
 
     def summary(self) -> str:
@@ -397,11 +465,14 @@ class QParamResult:
             f"  {self.method} with {self.solver}: status {self.status}, {self.n_solves} solves, {self.n_cuts} cuts, "
             f"{self.solve_time:.2f} s solver, {self.time:.2f} s total",
             f"  ISE (FOH, coupling weighted) = {self.ise:.5g}; trapezoid on the check grid = {self.check.ise:.5g}",
-            f"  peak |u| = {self.u_peak:.4g} on the design grid, {self.u_peak_fine:.4g} on the finer grid "
-            f"(bound {self.u_max:g})",
+            f"  peak |u| = {self.u_peak:.4g} on the design grid, {self.u_peak_fine:.4g} on the finer grid, "
+            + ("" if self.u_peak_continuous is None else
+               f"{self.u_peak_continuous:.7g} continuous-time maximum (at t = {self.t_u_peak:.4g} s) ")
+            + f"(bound {self.u_max:g})",
             f"  robust stability max sigma(T)|l| = {rs}",
-            f"  closed loop stable: {self.stable} (max Re pole {self.check.spectral_abscissa:.3g} rad/s, "
-            f"argument check {self.check.n_unstable_nyquist} RHP poles)",
+            f"  closed loop stable: {self.stable} (max Re pole {self.check.spectral_abscissa:.3g} rad/s, decay rate "
+            f"required {self.decay_rate:.3g} rad/s; argument check {self.check.n_unstable_nyquist} RHP poles); "
+            f"integral action (G(0) Q(0) = I): {'yes' if self.integral_action else 'no'}",
         ] + ([] if self.dt is None else [f"  sampled plant (dt = {self.dt:g} s): designed on its continuous-time "
                                          f"equivalent (inverse zero-order hold)"])
           + ([] if self.grids is None else [f"  {self.grids.describe()}"])
@@ -480,24 +551,679 @@ def _no_chordal_options(solver, solver_opts, rs_cons):
     return {**solver_opts, "chordal_decomposition_enable": False}
 
 
+_REFINE = {"iterative_refinement_reltol": 1e-15, "iterative_refinement_abstol": 1e-15,
+           "iterative_refinement_max_iter": 50, "max_iter": 2000}
+#: settings of the further attempts when a solve ends "optimal_inaccurate" (the same tolerances: more iterations,
+#: tighter iterative refinement of the KKT solves, then without Ruiz equilibration), tried in turn
+RETRY_OPTIONS = {"CLARABEL": [_REFINE, {**_REFINE, "equilibrate_enable": False}],
+                 "SCS": [{"max_iters": 200000, "eps_abs": 1e-9, "eps_rel": 1e-9}],
+                 "OSQP": [{"max_iter": 200000, "eps_abs": 1e-9, "eps_rel": 1e-9}]}
+
+
 def _solve(problem, solver, solver_opts):
+    """Solve *problem*; an ``optimal_inaccurate`` end is solved again with the settings of :data:`RETRY_OPTIONS`
+    and its status returned as it is if none helps (callers never accept it as optimal)."""
     import cvxpy as cp
 
     import warnings
 
-    try:
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)
-            problem.solve(solver=solver, **solver_opts)
-    except cp.error.SolverError as exc:
-        return f"solver_error: {exc}"
+    attempts = [dict(solver_opts)] + [{**retry, **solver_opts} for retry in RETRY_OPTIONS.get(solver, [])]
+    for opts in attempts:
+        try:
+            with warnings.catch_warnings():
+                # the status is examined below: an inaccurate solution is retried or reported, never accepted
+                warnings.filterwarnings("ignore", message="Solution may be inaccurate", category=UserWarning)
+                problem.solve(solver=solver, **opts)
+        except cp.error.SolverError as exc:
+            return f"solver_error: {exc}"
+        if problem.status != "optimal_inaccurate":
+            break
     return problem.status
 
 
-def qparam_design(plant, *, weight=None, basis=None, time_grid=None, freq_grid=None, u_max=2.0,
-                  coupling_weight=0.5, solver=None, scaling=None, method="sdp", margin=0.02,
-                  integral_action=False, ridge=1e-6, dense_omega=None, refine_factor=10, max_rounds=40,
-                  max_cut_iterations=60, solver_options=None, preset=None) -> QParamResult:
+def _u_extrema(x_jk, bas: QBasis, t):
+    """Local maxima of ``|u(t)| = |s(t) x_jk|`` over the whole interval of *t* (analytic basis): the samples and the
+    roots of the exact derivative between samples where it changes sign.  Returns ``(times, values)``."""
+    import scipy.optimize
+
+    u = bas.step(t) @ x_jk
+    du = bas.step_derivative(t) @ x_jk
+    times, vals = [float(t[int(np.argmax(np.abs(u)))])], [float(np.max(np.abs(u)))]
+    sgn = np.sign(du)
+    for n in np.flatnonzero(sgn[:-1] * sgn[1:] < 0):
+        f = lambda tau, n=n: float(bas.step_derivative(np.array([tau]))[0] @ x_jk)  # noqa: E731
+        try:
+            tk = scipy.optimize.brentq(f, t[n], t[n + 1], xtol=1e-12 * max(t[n + 1], 1.0), maxiter=200)
+        except ValueError:
+            continue
+        times.append(tk)
+        vals.append(abs(float(bas.step(np.array([tk]))[0] @ x_jk)))
+    return np.asarray(times), np.asarray(vals)
+
+
+def _u_scan_grid(t_fine, bas: QBasis, decay: float) -> np.ndarray:
+    """The design's fine grid followed by a log-spaced tail to the time where the slowest basis mode kept
+    (rate >= *decay*, at least ``w_min``) has decayed to 1e-6: where ``u(t)`` of the analytic basis is scanned."""
+    slow = max(decay, bas.w_min) if decay > 0 else bas.eps
+    t_far = max(t_fine[-1], np.log(1e6) / slow)
+    if t_far <= t_fine[-1]:
+        return t_fine
+    return np.concatenate([t_fine, np.geomspace(t_fine[-1], t_far, 4001)[1:]])
+
+
+#: times the start of the settled-error requirement is doubled when the plant cannot settle that soon
+SETTLE_DOUBLINGS = 12
+
+
+class _SettleInfeasible(SolverError):
+    """The specifications are infeasible only together with the settled-error group starting at ``t_on``."""
+
+    def __init__(self, message, t_on):
+        super().__init__(message)
+        self.t_on = float(t_on)
+
+
+def _check_stable_plant(G):
+    poles = np.linalg.eigvals(np.asarray(G.A, dtype=float)) if G.nstates else np.zeros(0)
+    bad = poles[poles.real >= 0]
+    if bad.size:
+        listed = ", ".join(f"{p.real + 0.0:.4g}{p.imag:+.4g}j" if p.imag else f"{p.real + 0.0:.4g}" for p in bad[:10])
+        raise ValueError(f"qparam_design needs a stable plant (the Q-parametrisation K = Q (I - G Q)^-1 is "
+                         f"complete only for a stable G), but plant has {bad.size} pole(s) with Re >= 0: {listed} "
+                         f"rad/s{' ...' if bad.size > 10 else ''}; use a coprime-factor (observer-based) Youla "
+                         "parametrisation instead")
+
+
+def check_weight_admits_rs(W, grids, who: str) -> None:
+    """Refuse a weight that is >= 1 at every frequency: no controller is robustly stable with it (at the highest
+    frequencies ``T -> 0`` for a strictly proper loop, but a bound ``|l| >= 1`` everywhere rules out ``S -> I``
+    and ``T -> I`` alike: ``sigma_max(T) + sigma_max(S) >= 1`` at every frequency, ``T(0) = I`` for
+    offset-free tracking)."""
+    if W is None:
+        return
+    lo = min(grids.dense[0], grids.omega[0]) * 1e-4
+    hi = max(grids.dense[1], grids.omega[1]) * 1e4
+    m = W(np.geomspace(lo, hi, 2001))
+    m0 = weight_at_dc(W)
+    if np.min(m) >= 1.0 and m0 >= 1.0:
+        raise ValueError(f"weight must be below 1 somewhere: |l| >= 1 at every frequency scanned ({lo:.3g} to "
+                         f"{hi:.3g} rad/s and w = 0; smallest value {min(float(np.min(m)), m0):.4g}), so no controller "
+                         f"can be robustly stable with it ({who} needs sigma_max(T) |l| < 1, and T(0) = I for "
+                         "offset-free tracking)")
+
+
+def _slow_basis(bas: QBasis, decay: float) -> np.ndarray:
+    """Indices of the basis functions whose pole is slower than *decay* [rad/s]: their coefficients are fixed at 0,
+    since for a stable plant the closed-loop poles are those of G and of Q (``T = G Q``)."""
+    p = np.concatenate([[bas.eps, np.inf], bas.poles[1:]])     # element 1 (the constant) has no pole
+    return np.flatnonzero(p < decay * (1 - 1e-12))
+
+
+#: samples (log-spaced) of the settled-error constraint beyond the design's time grid
+TAIL_POINTS = 16
+def tail_horizon(t_final: float, decay: float, settle_tol: float) -> float:
+    """End of the tail: where the slowest mode allowed (rate *decay*) has decayed to *settle_tol* (at least twice
+    the time grid); inf without a decay rate."""
+    if decay <= 0:
+        return np.inf
+    return float(max(np.log(1.0 / settle_tol) / decay, 2.0 * t_final))
+
+
+def _y_rows_at(cols, Gs, bas, times, nu, ny, *, transient=False):
+    """``(n, ny, ny, nx)`` rows with ``y_ik(t_n) = rows[n, i, k] @ x`` at arbitrary times; with *transient* the
+    rows of ``y_ik(t_n) - y_ik(inf)`` (``y(inf) = G(0) Q(0)``), which decay with t instead of tending to the same
+    constant for every basis function (far better conditioned beyond the time grid)."""
+    sig = sigma_at(cols, Gs, bas, times)                    # (n, ny, nu, nb)
+    if transient:
+        G0 = freqresp(Gs, np.array([0.0]))[0].real
+        q0 = bas.freq(np.array([0.0]))[0].real
+        sig = sig - G0[None, :, :, None] * q0[None, None, None, :]
+    rows = np.zeros((times.size, ny, ny, nu, ny, bas.nb))
+    for k in range(ny):
+        rows[:, :, k, :, k, :] = sig
+    return rows.reshape(times.size, ny, ny, nu * ny * bas.nb)
+
+
+def _steady_state_groups(z, Dsc, bas: QBasis, Gs, cols, nu, ny, integral_action, decay, settle_tol,
+                         t_final, settle_from) -> dict:
+    """Constraint groups of the steady state: ``G(0) Q(0) = I`` (integral action), zero coefficients of the basis
+    functions slower than *decay*, and (with integral action) ``|e_ik(t)| <= settle_tol`` from *settle_from* (at
+    least the end of the time grid *t_final*) until the slowest mode allowed has decayed to *settle_tol*
+    (:func:`tail_horizon`), on :data:`TAIL_POINTS` log-spaced samples: the error cannot grow again beyond the
+    grid, where the ISE does not see it."""
+    nb = bas.nb
+    nx = nu * ny * nb
+    groups = {}
+    if integral_action:
+        G0 = freqresp(Gs, np.array([0.0]))[0].real
+        sv = np.linalg.svd(G0, compute_uv=False)
+        if ny > nu or sv[-1] <= 1e-12 * sv[0]:
+            raise ValueError(f"integral_action=True needs a plant gain G(0) of full row rank (n_y <= n_u), got "
+                             f"{ny}x{nu} with singular values {np.array2string(sv, precision=3)}; pass "
+                             "integral_action=False for a design without offset-free tracking")
+        q0 = bas.freq(np.array([0.0]))[0].real
+        # (G(0) Q(0))_ik = sum_j G0_ij q0 . x_jk = delta_ik
+        A0 = np.zeros((ny, ny, nx))
+        for i in range(ny):
+            for k in range(ny):
+                for j in range(nu):
+                    A0[i, k, (j * ny + k) * nb:(j * ny + k + 1) * nb] = G0[i, j] * q0
+        A0 = A0.reshape(ny * ny, nx)
+        groups["integral action G(0) Q(0) = I"] = [(A0 * Dsc[None, :]) @ z == np.eye(ny).ravel()]
+    slow = _slow_basis(bas, decay)
+    if slow.size:
+        idx = np.array([(jk * nb + l) for jk in range(nu * ny) for l in slow])
+        groups[f"decay rate: basis poles slower than {decay:g} rad/s unused"] = [z[idx] == 0]
+    if decay > 0 and integral_action:
+        t_end = tail_horizon(t_final, decay, settle_tol)
+        t_on = max(settle_from, t_final)
+        t_tail = np.geomspace(t_on, max(t_end, 2 * t_on), TAIL_POINTS)
+        # e(t) = -(y(t) - y(inf)) under G(0) Q(0) = I
+        Yt = _y_rows_at(cols, Gs, bas, t_tail, nu, ny, transient=True).reshape(t_tail.size * ny * ny, nx) * \
+            Dsc[None, :]
+        target = np.zeros(t_tail.size * ny * ny)
+        # rows normalised (their sizes span decades over the tail), so that the solver sees comparable constraints
+        nrm = np.maximum(np.linalg.norm(Yt, axis=1), 1e-300)
+        Yn, tn, bn = Yt / nrm[:, None], target / nrm, settle_tol / nrm
+        groups[f"settled error |e| <= {settle_tol:g} for t >= {t_on:.3g} s"] = [
+            Yn @ z - tn <= bn, tn - Yn @ z <= bn]
+    return groups
+
+
+@dataclass(eq=False)
+class _Inputs:
+    """Stage 0 of :func:`qparam_design`: the validated arguments, the grids and the scaled plant realisations."""
+
+    plant: object
+    G: control.StateSpace
+    dt: float | None
+    ny: int
+    nu: int
+    L: np.ndarray
+    R: np.ndarray
+    scaling: object
+    W: object
+    grids: DesignGrids
+    omega_limit: float | None
+    bas: QBasis
+    spec: LoopSpec
+    u_max: float
+    cw: float
+    margin: float
+    decay: float
+    integral_action: bool
+    ridge: float
+    method: str
+    refine_factor: int
+    max_rounds: int
+    max_cut_iterations: int
+    solver: str
+    solver_opts: dict
+    t: np.ndarray
+    h: float
+    omega_d: np.ndarray
+    dense: np.ndarray
+    units: str
+    explicit: bool
+    settle_from: float
+    Gs_entry: control.StateSpace = None
+    Gs_min: control.StateSpace = None
+    cols: list = None
+
+
+def _inputs_stage(plant, *, settle_from, weight, basis, time_grid, freq_grid, u_max, coupling_weight, solver,
+                  scaling, method, margin, integral_action, ridge, dense_omega, refine_factor, max_rounds,
+                  max_cut_iterations, solver_options, preset, decay_rate, spec) -> _Inputs:
+    """Check every argument, resolve the grids and the basis, realise the scaled plant (entrywise for a transfer
+    matrix, per column for the affine maps)."""
+    import cvxpy as cp
+
+    from ._lti import unwrap_result
+
+    plant = unwrap_result("plant", plant)
+    spec = as_spec(spec, u_max=u_max, coupling_weight=coupling_weight, margin=margin, time_grid=time_grid,
+                   check_omega=dense_omega, decay_rate=decay_rate)
+    time_grid, dense_omega = spec.time_grid, spec.check_omega
+    explicit = any(v is not None for v in (basis, time_grid, freq_grid, dense_omega))
+    G, dt = check_plant("plant", plant)
+    _check_stable_plant(G)
+    ny, nu = G.noutputs, G.ninputs
+    L, R = check_scaling(scaling, ny, nu)
+    W = as_weight(weight)
+    grids = resolve_grids(preset, plant, W)
+    check_weight_admits_rs(W, grids, "qparam_design")
+    if integral_action not in (True, False):
+        raise ValueError(f"integral_action must be True or False, got {describe(integral_action)}")
+    solver = solver or "CLARABEL"
+    if solver not in cp.installed_solvers():
+        raise ValueError(f"solver must be one of {cp.installed_solvers()}, got {solver!r}")
+    t, h = check_time_grid(grids.time_grid() if time_grid is None else time_grid)
+    S = _Inputs(
+        plant=plant, G=G, dt=dt, ny=ny, nu=nu, L=L, R=R, scaling=scaling, W=W, grids=grids,
+        omega_limit=grids.omega_limit if dt is None else np.pi / dt, bas=_as_basis(basis, grids), spec=spec,
+        u_max=check_positive("u_max", spec.u_max), cw=check_nonnegative("coupling_weight", spec.coupling_weight),
+        margin=check_nonnegative("margin", spec.margin),
+        decay=check_nonnegative("decay_rate", grids.min_decay if spec.decay_rate is None else spec.decay_rate),
+        integral_action=bool(integral_action), ridge=check_nonnegative("ridge", ridge),
+        method=check_choice("method", method, {"sdp", "cuts"}),
+        refine_factor=check_int("refine_factor", refine_factor, minimum=1),
+        max_rounds=check_int("max_rounds", max_rounds, minimum=1), max_cut_iterations=max_cut_iterations,
+        solver=solver, solver_opts=dict(solver_options or {}), t=t, h=h,
+        omega_d=grids.freq_grid() if freq_grid is None else check_omega("freq_grid", freq_grid, None),
+        dense=grids.dense_omega() if dense_omega is None else check_omega("dense_omega", dense_omega, None),
+        units="as given" if scaling is None else "scaled loop Gs = L G R (eq. 18); controller returned unscaled",
+        explicit=explicit, settle_from=float(settle_from))
+    # entrywise realisation of a continuous transfer matrix (the paper's count of states); a sampled plant was
+    # replaced by its continuous-time equivalent G
+    plant_c = plant if dt is None else G
+    G_entry = entrywise_statespace(plant_c) if isinstance(plant_c, control.TransferFunction) else G
+    S.Gs_entry = scale_plant(G_entry, L, R)
+    S.Gs_min = scale_plant(G, L, R)
+    S.cols = _column_realisations(plant_c, S.Gs_entry, L, R)
+    return S
+
+
+@dataclass(eq=False)
+class _Basis:
+    """Stage 1: the affine maps on the grids, the QR-reduced least-squares ISE and the actuator rows."""
+
+    maps: AffineMaps
+    c: np.ndarray            # coupling weights c_ik
+    Dsc: np.ndarray          # column scaling, x = Dsc * z
+    slow_idx: np.ndarray     # basis functions slower than the decay rate (unused)
+    R11: np.ndarray
+    r1: np.ndarray
+    rho: float               # ridge
+    t_fine: np.ndarray       # the grid refine_factor times finer
+    Upool: np.ndarray        # actuator rows on t_fine, (n_t_fine * n_u * n_y, n_x)
+    active0: np.ndarray      # initial working set of actuator rows
+    t_scan: np.ndarray       # where the continuous-time |u| is examined
+
+    def x_of(self, zv):
+        return self.Dsc * zv
+
+
+def _basis_stage(S: _Inputs) -> _Basis:
+    """The affine closed-loop maps (paper eqs. 9-10) and the ISE as a least-squares problem in the scaled
+    coefficients (QR-reduced to a square factor, ``docs/method.md`` §12.4)."""
+    ny, nu, t, bas = S.ny, S.nu, S.t, S.bas
+    maps = affine_maps(S.cols, S.Gs_min, bas, t, S.omega_d, S.h)
+    nx = maps.n_x
+    c = coupling_matrix(ny, S.cw)
+    fd, fu = _bidiag_sqrt(t.size, S.h)
+    Yr = maps.y_rows()                       # (nt, ny, ny, nx)
+    blocks, rhs = [], []
+    for i in range(ny):
+        for k in range(ny):
+            if c[i, k] == 0:
+                continue
+            wgt = np.sqrt(c[i, k])
+            blocks.append(wgt * _apply_F(fd, fu, Yr[:, i, k, :]))
+            rhs.append(wgt * _apply_F(fd, fu, np.full((t.size, 1), float(i == k)))[:, 0])
+    P = np.vstack(blocks)
+    a_vec = np.concatenate(rhs)
+    colnorm = np.linalg.norm(P, axis=0)
+    colnorm[colnorm == 0] = 1.0
+    Dsc = 1.0 / colnorm
+    _, Rr = np.linalg.qr(np.column_stack([P * Dsc[None, :], a_vec]), mode="reduced")
+    R11, r1 = Rr[:nx, :nx], Rr[:nx, nx]
+    rho = S.ridge * np.linalg.svd(R11, compute_uv=False)[0]
+    # actuator bound: candidate rows on the grid refine_factor times finer (it contains the design grid; the
+    # analytic basis step responses give u exactly there).  Solved by an active set: a working set of rows, and
+    # every row that the solution violates is added, until no row of the full grid is violated -- the solution
+    # is then optimal for the problem with all rows (the others are inactive).
+    rf = S.refine_factor
+    t_fine = np.linspace(0.0, t[-1], (t.size - 1) * rf + 1)
+    Upool = (maps.u_rows(bas.step(t_fine)) * Dsc[None, None, None, :]).reshape(-1, nx)
+    start = np.zeros(t_fine.size, bool)
+    start[::rf * 10] = True
+    start[:rf * 20:rf] = True
+    return _Basis(maps=maps, c=c, Dsc=Dsc, slow_idx=_slow_basis(bas, S.decay), R11=R11, r1=r1, rho=float(rho),
+                  t_fine=t_fine, Upool=Upool, active0=np.flatnonzero(np.repeat(start, nu * ny)),
+                  t_scan=_u_scan_grid(t_fine, bas, S.decay))
+
+
+def _constraints_stage(S: _Inputs, B: _Basis, z) -> dict:
+    """The constraint groups by name: the actuator bound (filled from the working set at each solve), integral
+    action, the decay rate and the settled error (:func:`_steady_state_groups`); robust stability is added by the
+    solve stage, frequency by frequency."""
+    groups = {"actuator |u| <= u_max": []}
+    groups.update(_steady_state_groups(z, B.Dsc, S.bas, S.Gs_min, S.cols, S.nu, S.ny, S.integral_action, S.decay,
+                                       S.spec.settle_tol, float(S.t[-1]), S.settle_from))
+    return groups
+
+
+class _Solve:
+    """Stage 3: the convex programme, solved again as the working sets grow (actuator instants, design
+    frequencies, cutting planes) until no specification is violated on the fine time grid, between its samples
+    and on the dense frequency grid."""
+
+    def __init__(self, S: _Inputs, B: _Basis, z, groups):
+        import cvxpy as cp
+
+        self.S, self.B, self.z, self.groups = S, B, z, groups
+        nx = B.maps.n_x
+        # quadratic form (not sum_squares): Clarabel's KKT system stays solvable at cond(R11) ~ 1e14 (measured)
+        H = B.R11.T @ B.R11 + B.rho ** 2 * np.eye(nx)
+        H = 0.5 * (H + H.T)
+        self.objective = cp.quad_form(z, cp.psd_wrap(H)) - 2 * (B.R11.T @ B.r1) @ z
+        # the same objective up to the constant r1^T r1, as a second-order cone (fallback formulation)
+        self.objective_soc = (cp.sum_squares(B.R11 @ z - B.r1) + B.rho ** 2 * cp.sum_squares(z)
+                              - float(B.r1 @ B.r1))
+        self.omega_set = S.omega_d.copy()
+        self.dense = S.dense
+        self.active = B.active0
+        self.u_extra = []                    # exact rows s(t*) at located maxima between the fine samples
+        self.rs_cons = []
+        self.no_chordal = False              # the formulation without chordal decomposition was needed
+        self.cuts = []                       # (row vector, bound)
+        self.n_solves = 0
+        self.solve_time = 0.0
+        self.status = "not solved"
+        self.history = []
+        self.n_extensions = 0                # of the dense grid (2 decades each), over the whole design
+
+    # ---- robust stability rows -----------------------------------------------------------------------------
+    def rs_bound(self, w):
+        return (1.0 - self.S.margin) / np.maximum(self.S.W(w), 1e-300)
+
+    def t_real(self, w):
+        S = self.S
+        return _t_rows(freqresp(S.Gs_min, w), S.bas.freq(w), S.nu, S.ny, S.bas.nb) * self.B.Dsc[None, None, None, :]
+
+    def build_rs_sdp(self, ws):
+        import cvxpy as cp
+
+        ny, nx, z = self.S.ny, self.B.maps.n_x, self.z
+        # real embedding E = [[Re T, -Im T], [Im T, Re T]] (sigma_max(E) = sigma_max(T)), one affine 2n x 2n
+        # expression per frequency built from a single matrix product (fast to compile)
+        Tr = self.t_real(ws)                              # (n_w, ny, ny, nx) complex
+        bnd = self.rs_bound(ws)
+        if ny == 1:
+            # SISO: sigma_max(T) = |T|, an exact second-order cone (the 2x2 embedding has a repeated
+            # singular value, which interior-point SDP solvers handle badly)
+            Tn = Tr[:, 0, 0, :] / bnd[:, None]
+            ri = np.stack([Tn.real, Tn.imag], axis=1)     # (n_w, 2, nx)
+            return [cp.norm(ri[m] @ z, 2) <= 1.0 for m in range(ws.size)]
+        Em = np.zeros((ws.size, 2 * ny, 2 * ny, nx))
+        Em[:, :ny, :ny] = Tr.real
+        Em[:, :ny, ny:] = -Tr.imag
+        Em[:, ny:, :ny] = Tr.imag
+        Em[:, ny:, ny:] = Tr.real
+        Em /= bnd[:, None, None, None]                    # normalised: sigma_max(E / c_m) <= 1
+        big = Em.reshape(ws.size * 4 * ny * ny, nx) @ z
+        n2 = 4 * ny * ny
+        return [cp.sigma_max(cp.reshape(big[m * n2:(m + 1) * n2], (2 * ny, 2 * ny), order="C")) <= 1.0
+                for m in range(ws.size)]
+
+    # ---- one solve -------------------------------------------------------------------------------------------
+    def solve_once(self):
+        import cvxpy as cp
+
+        S, B, z = self.S, self.B, self.z
+        rows = B.Upool[self.active] if not self.u_extra else np.vstack([B.Upool[self.active],
+                                                                         np.asarray(self.u_extra)])
+        Ux = sp.csr_matrix(rows)            # only the nb coefficients of Q_jk enter u_jk: sparse rows
+        self.groups["actuator |u| <= u_max"] = [Ux @ z <= S.u_max, -(Ux @ z) <= S.u_max]
+        cons = [con for g in self.groups.values() for con in g] + self.rs_cons
+        if self.cuts:
+            cons.append(np.vstack([cr for cr, _ in self.cuts]) @ z <= np.array([b for _, b in self.cuts]))
+        t0 = time.perf_counter()
+        # formulations tried in turn when the interior-point solver hits a numerical error or ends inaccurate
+        # (cond(H) up to 1/ridge^2): the quadratic form, then the second-order-cone epigraph of the same
+        # objective, then (CLARABEL with MIMO sigma_max cones) the quadratic form without Clarabel's chordal
+        # decomposition (see _no_chordal_options); once that was needed it is tried first in the later solves
+        forms = [("quad_form", self.objective, S.solver_opts), ("soc", self.objective_soc, S.solver_opts)]
+        nc_opts = (_no_chordal_options(S.solver, S.solver_opts, self.rs_cons)
+                   if S.W is not None and S.ny > 1 else None)
+        if nc_opts is not None:
+            nc = ("quad_form without chordal decomposition", self.objective, nc_opts)
+            forms = [nc] + forms if self.no_chordal else forms + [nc]
+        for form, obj, opts in forms:
+            prob = cp.Problem(cp.Minimize(obj), cons)
+            st = _solve(prob, S.solver, opts)
+            if not st.startswith("solver_error") and st != "optimal_inaccurate":
+                if opts is nc_opts:
+                    self.no_chordal = True
+                break
+            self.history.append({"solve": self.n_solves, "formulation": form, "status": st})
+        self.solve_time += time.perf_counter() - t0
+        stats = prob.solver_stats
+        self.history.append({"solve": self.n_solves, "status": st, "wall": time.perf_counter() - t0,
+                             "solver_time": None if stats is None else stats.solve_time,
+                             "iterations": None if stats is None else stats.num_iters})
+        self.n_solves += 1
+        self.status = st
+        if st in ("infeasible", "infeasible_inaccurate"):
+            self.infeasible(st)
+        if st != "optimal" or z.value is None:
+            forms_tried = "quadratic form, second-order cone" + (", without chordal decomposition"
+                                                                  if S.ny > 1 else "")
+            raise SolverError(f"qparam_design: solver {S.solver} returned status {st!r} in every formulation "
+                              f"({forms_tried}; an inaccurate end was solved again with tighter KKT refinement "
+                              f"and without equilibration); pass another solver= (installed: "
+                              f"{', '.join(cp.installed_solvers())}) or solver_options=")
+        zv = np.asarray(z.value, dtype=float).copy()
+        for jk in range(S.nu * S.ny):
+            zv[jk * S.bas.nb + B.slow_idx] = 0.0       # unused basis functions: exactly zero, not 1e-12
+        return prob, zv
+
+    def infeasible(self, st):
+        """Raise the infeasibility, naming the constraint groups whose removal makes the rest feasible."""
+        import cvxpy as cp
+
+        S, groups = self.S, self.groups
+        names_all = list(groups) + (["robust stability"] if S.W is not None else [])
+        culprit = []
+        for g in names_all:                   # drop one group at a time
+            cons = [con for gg, lst in groups.items() if gg != g for con in lst]
+            if g != "robust stability":
+                cons += self.rs_cons
+            if _solve(cp.Problem(cp.Minimize(0), cons), S.solver, S.solver_opts) in ("optimal",
+                                                                                        "optimal_inaccurate"):
+                culprit.append(g)
+        names = ", ".join(culprit) if culprit else "the combination of " + ", ".join(names_all)
+        msg = (f"qparam_design: the specifications are infeasible (solver {S.solver} status {st!r}); removing any "
+               f"one of these constraint groups makes them feasible: {names}")
+        if any(g.startswith("settled error") for g in culprit):
+            raise _SettleInfeasible(msg, max(S.settle_from, float(S.t[-1])))
+        raise SolverError(msg)
+
+    # ---- the refinement rounds -------------------------------------------------------------------------------
+    def solve_with_cuts(self, rnd):
+        """One exact solve (``"sdp"``) or the cutting-plane sequence of QPs (``"cuts"``)."""
+        S = self.S
+        use_cuts = S.W is not None and S.method == "cuts"
+        for it in range(S.max_cut_iterations if use_cuts else 1):
+            prob, zv = self.solve_once()
+            if not use_cuts:
+                return zv
+            Tr = self.t_real(self.omega_set)
+            bnd = self.rs_bound(self.omega_set)
+            Usv, ssv, Vh = np.linalg.svd(Tr @ zv)
+            viol = np.flatnonzero(ssv[:, 0] > bnd * (1 + 1e-6))
+            self.history.append({"round": rnd, "iteration": it, "max_rs_ratio": float(np.max(ssv[:, 0] / bnd)),
+                                 "n_violations": int(viol.size), "objective": float(prob.value)})
+            if viol.size == 0:
+                return zv
+            for m in viol:
+                row = np.einsum("i,ikx,k->x", Usv[m, :, 0].conj(), Tr[m], Vh[m, 0, :].conj()).real
+                self.cuts.append((row, bnd[m]))
+        raise SolverError(f"qparam_design: the cutting-plane sequence did not converge in "
+                          f"{S.max_cut_iterations} QPs (last status {self.status!r})")
+
+    def add_actuator_rows(self, zv):
+        """Rows of the fine-grid instants and of the continuous-time maxima where |u| exceeds the bound; returns
+        ``(changed, u_peak_fine, u_peak_continuous)``."""
+        S, B = self.S, self.B
+        nu, ny, nb = S.nu, S.ny, S.bas.nb
+        changed = False
+        uf = (B.Upool @ zv).reshape(B.t_fine.size, nu * ny)
+        au = np.abs(uf)
+        over = au > S.u_max * (1 + 1e-6)
+        if over.any():
+            # per channel: the local maxima of |u| above the bound (and their neighbours) join the working set
+            pk = over.copy()
+            pk[1:] &= au[1:] >= au[:-1]
+            pk[:-1] &= au[:-1] >= au[1:]
+            n_idx, ch = np.nonzero(pk)
+            new = [np.clip(n_idx + dn, 0, B.t_fine.size - 1) * (nu * ny) + ch for dn in (-1, 0, 1)]
+            self.active = np.union1d(self.active, np.concatenate(new))
+            changed = True
+        # the continuous-time input (fine grid and its tail): every located maximum above the bound adds its row
+        Xc = B.x_of(zv).reshape(nu, ny, nb)
+        u_cont = 0.0
+        for j in range(nu):
+            for k in range(ny):
+                tk, vk = _u_extrema(Xc[j, k], S.bas, B.t_scan)
+                u_cont = max(u_cont, float(np.max(vk)))
+                for tt in tk[vk > S.u_max * (1 + 1e-7)]:
+                    row = np.zeros(B.maps.n_x)
+                    blk = slice((j * ny + k) * nb, (j * ny + k + 1) * nb)
+                    row[blk] = S.bas.step(np.array([tt]))[0] * B.Dsc[blk]
+                    self.u_extra.append(row)
+                    changed = True
+        return changed, float(np.max(au)), u_cont
+
+    def add_frequencies(self, zv) -> bool:
+        """Robust stability on the dense grid (extended where its largest value falls on an end of it): the local
+        maxima of the violation join the design frequencies."""
+        S = self.S
+        if S.W is None:
+            return False
+
+        def ratio_on(dense):
+            return sigma_max(self.t_real(dense) @ zv) * S.W(dense) / (1.0 - S.margin)
+
+        ratio = ratio_on(self.dense)
+        while self.n_extensions < 3:
+            kmax = int(np.argmax(ratio))
+            if 0 < kmax < self.dense.size - 1:
+                break
+            self.dense, n_new = extend_grid(self.dense, "low" if kmax == 0 else "high", limit=S.omega_limit)
+            if n_new == 0:
+                break
+            self.n_extensions += 1
+            ratio = ratio_on(self.dense)
+        badw = np.flatnonzero(ratio > 1 + 1e-3)
+        if not badw.size:
+            return False
+        # add the local maxima of the violation (one per numerically flat stretch, see _violation_peaks)
+        new_w = np.setdiff1d(self.dense[_violation_peaks(ratio, badw)], self.omega_set)
+        if not new_w.size:
+            return False
+        self.omega_set = np.sort(np.concatenate([self.omega_set, new_w]))
+        if S.method == "sdp":
+            self.rs_cons = self.rs_cons + self.build_rs_sdp(new_w)
+        return True
+
+    def run(self) -> np.ndarray:
+        """The rounds; returns the scaled coefficients z of the last solve."""
+        S = self.S
+        if S.W is not None and S.method == "sdp":
+            self.rs_cons = self.build_rs_sdp(self.omega_set)
+        for rnd in range(S.max_rounds):
+            zv = self.solve_with_cuts(rnd)
+            changed_u, u_fine, u_cont = self.add_actuator_rows(zv)
+            changed_w = self.add_frequencies(zv)
+            self.history.append({"round": rnd, "u_peak_fine": u_fine, "u_peak_continuous": u_cont,
+                                 "n_active_u": int(self.active.size) + len(self.u_extra),
+                                 "n_design_frequencies": int(self.omega_set.size)})
+            if not (changed_u or changed_w):
+                return zv
+        self.status = f"{self.status}; NOT converged in max_rounds = {S.max_rounds} (see u_peak_fine and rs_index)"
+        import warnings
+        warnings.warn(f"qparam_design: the constraint refinement did not converge in {S.max_rounds} rounds; the "
+                      "reported u_peak_fine / rs_index show how far the result is from the specifications",
+                      RuntimeWarning, stacklevel=4)
+        return zv
+
+
+def _realise_stage(S: _Inputs, X, dense):
+    """Q and K0 as state space: ``(Q, K0 scaled and minimal, K0 unscaled and named, the paper's order)``."""
+    Qss = _q_statespace(X, S.bas)
+    Ks = _k0_statespace(Qss, S.Gs_min)
+    try:
+        Ks_min = control.minreal(Ks, tol=1e-9, verbose=False)
+        # keep the reduction only if it leaves the frequency response intact
+        wt = np.geomspace(dense[0] / 100, dense[-1], 200)
+        err = np.max(np.abs(freqresp(Ks_min, wt) - freqresp(Ks, wt))) / max(np.max(np.abs(freqresp(Ks, wt))), 1e-300)
+        if not (err < 1e-6):
+            Ks_min = Ks
+    except Exception:  # pragma: no cover - slycot failure: keep the structured realisation
+        Ks_min = Ks
+    order_paper = S.nu * S.ny * S.bas.n_dynamic + S.Gs_entry.nstates
+    K = unscale_controller(Ks_min, S.L, S.R)
+    K = control.ss(K.A, K.B, K.C, K.D, inputs=[f"e_{o}" for o in S.G.output_labels],
+                   outputs=list(S.G.input_labels), name="K0")
+    return Qss, Ks_min, K, order_paper
+
+
+def _check_stage(S: _Inputs, B: _Basis, sol: _Solve, zv, Ks_min) -> dict:
+    """The figures of the result: design-grid steps and FOH ISE, the actuator peaks (samples, fine grid,
+    continuous time), the closed-loop check of the realised K0 and the robust-stability index on [0, inf)."""
+    ny, nu, bas, t = S.ny, S.nu, S.bas, S.t
+    x = B.x_of(zv)
+    X = x.reshape(nu, ny, bas.nb)
+    u_d, y_d = B.maps.u(x), B.maps.y(x)
+    e_d = np.eye(ny)[None] - y_d
+    dg, od = foh_matrix(t.size, S.h)
+    ise = sum(B.c[i, k] * float(np.sum(dg * e_d[:, i, k] ** 2) + 2 * np.sum(od * e_d[:-1, i, k] * e_d[1:, i, k]))
+              for i in range(ny) for k in range(ny))
+    u_peak_cont, t_u_peak = 0.0, 0.0
+    for j in range(nu):
+        for k in range(ny):
+            tk, vk = _u_extrema(X[j, k], bas, B.t_scan)
+            if vk.max() > u_peak_cont:
+                u_peak_cont, t_u_peak = float(vk.max()), float(tk[int(np.argmax(vk))])
+    chk = evaluate_loop(S.Gs_min, Ks_min, weight=S.W, t=B.t_fine, omega=sol.dense, coupling_weight=S.cw, name="K0",
+                        units=S.units, delay_margin=True, omega_limit=S.omega_limit, settle_tol=S.spec.settle_tol)
+    dense = chk.omega                        # extended by the check (below the slowest pole, at an end)
+    rs = wrs = rs_des = None
+    if S.W is not None:
+        v = sigma_max(sol.t_real(dense) @ zv) * S.W(dense)
+        km = int(np.argmax(v))
+        rs, wrs = float(v[km]), float(dense[km])
+        if chk.rs_dc is not None and chk.rs_dc > rs:
+            rs, wrs = float(chk.rs_dc), 0.0
+        rs_des = float(np.max(sigma_max(sol.t_real(sol.omega_set) @ zv) * S.W(sol.omega_set)))
+    return dict(X=X, u=u_d, y=y_d, e=e_d, ise=float(ise), u_peak=float(np.max(np.abs(u_d))),
+                u_peak_fine=float(np.max(np.abs(B.Upool @ zv))), u_peak_continuous=u_peak_cont, t_u_peak=t_u_peak,
+                check=chk, dense=dense, rs_index=rs, omega_rs=wrs, rs_index_design=rs_des)
+
+
+def _qparam_design(plant, *, settle_from=0.0, **kw) -> QParamResult:
+    """One design with the settled-error constraint from *settle_from* [s] (see :func:`qparam_design`): the
+    stages inputs, basis, constraints, solve, realise and check."""
+    import cvxpy as cp
+
+    t_start = time.perf_counter()
+    S = _inputs_stage(plant, settle_from=settle_from, **kw)
+    B = _basis_stage(S)
+    z = cp.Variable(B.maps.n_x)
+    sol = _Solve(S, B, z, _constraints_stage(S, B, z))
+    zv = sol.run()
+    X = B.x_of(zv).reshape(S.nu, S.ny, S.bas.nb)
+    Qss, Ks_min, K, order_paper = _realise_stage(S, X, sol.dense)
+    f = _check_stage(S, B, sol, zv, Ks_min)
+    return QParamResult(
+        controller=K, controller_scaled=control.ss(Ks_min.A, Ks_min.B, Ks_min.C, Ks_min.D, name="K0_scaled"),
+        Q=Qss, x=f["X"], basis=S.bas, order=order_paper, order_minimal=int(Ks_min.nstates), ise=f["ise"],
+        u_peak=f["u_peak"], u_peak_fine=f["u_peak_fine"], rs_index=f["rs_index"], rs_index_design=f["rs_index_design"],
+        omega_rs=f["omega_rs"], t=S.t, y=f["y"], u=f["u"], e=f["e"], freq_grid=sol.omega_set, check=f["check"],
+        units=S.units, u_max=S.u_max, margin=S.margin, status=sol.status, solver=S.solver, method=S.method,
+        n_solves=sol.n_solves, n_cuts=len(sol.cuts), solve_time=sol.solve_time, time=time.perf_counter() - t_start,
+        scaling=None if S.scaling is None else (S.L, S.R), history=sol.history,
+        grids=_grids_used(S.grids, S.t, S.omega_d, f["dense"], S.bas, S.explicit).replace(min_decay=S.decay),
+        dt=S.dt, u_peak_continuous=f["u_peak_continuous"], t_u_peak=f["t_u_peak"],
+        integral_action=S.integral_action, decay_rate=float(S.decay), spec=S.spec.replace(decay_rate=S.decay))
+
+
+def qparam_design(plant, *, weight=None, basis=None, time_grid=None, freq_grid=None, u_max=None,
+                  coupling_weight=None, solver=None, scaling=None, method="sdp", margin=None,
+                  integral_action=True, ridge=1e-6, dense_omega=None, refine_factor=10, max_rounds=40,
+                  max_cut_iterations=60, solver_options=None, preset=None, decay_rate=None,
+                  spec=None) -> QParamResult:
     """Best controller under ISE, actuator and robust-stability specifications (finite-dimensional Youla design).
 
     Parameters
@@ -520,9 +1246,10 @@ def qparam_design(plant, *, weight=None, basis=None, time_grid=None, freq_grid=N
     freq_grid : array, optional
         Design frequencies for robust stability.  Default from the plant: ``[w_lo / 10, 10 w_hi]``, 15 points per
         decade (50 to 200); Table 1: 50 log-spaced on [1e-4, 0.1] rad/s.
-    u_max : float
-        Bound on ``|u_j(t)|`` for every unit set-point step, on every sample (scaled units with a scaling).
-    coupling_weight : float
+    u_max : float, optional
+        Bound on ``|u_j(t)|`` for every unit set-point step, on the whole continuous-time signal (scaled units with
+        a scaling; default the spec's, 2).
+    coupling_weight : float, optional
         Weight ``c_ik`` (i != k) of the coupling errors in the ISE (paper section 4.4: 1/2 of set-point tracking).
     solver : str, optional
         cvxpy solver (default CLARABEL).
@@ -530,10 +1257,23 @@ def qparam_design(plant, *, weight=None, basis=None, time_grid=None, freq_grid=N
         Eq. (18): the specifications hold on ``Gs = L G R``; :attr:`QParamResult.controller` is returned unscaled.
     method : {"sdp", "cuts"}
         Robust stability as exact ``sigma_max`` constraints, or the paper's sequence of QPs with cutting planes.
-    margin : float
-        Design for ``sigma_max(T) |l| <= 1 - margin``.
+    margin : float, optional
+        Design for ``sigma_max(T) |l| <= 1 - margin`` (default the spec's, 0.02).
     integral_action : bool
-        Add ``Q(0) = G(0)^-1`` (``S(0) = 0``, exact offset-free tracking); may make the specifications infeasible.
+        ``G(0) Q(0) = I`` (``S(0) = 0``: exact offset-free tracking of set-point steps; ``Q(0) = G(0)^-1`` for a
+        square plant), and the set-point error is then kept within ``spec.settle_tol`` beyond the time grid.  On by
+        default: the design's objective is set-point tracking (the ISE of unit set-point steps, paper section 2),
+        which the paper requires to hold in steady state; without it the slowest basis coefficient is free and the
+        error can drift away after the time grid, where the ISE does not see it.  ``False`` designs without a
+        steady-state requirement (e.g. a plant gain that is not of full row rank).
+    decay_rate : float, optional
+        Every closed-loop pole ``Re(p) <= -decay_rate`` [rad/s] (default the grids' decay guard: Table 1 1e-6
+        rad/s, from the plant ``0.01 w_lo``): basis functions with slower poles are not used (for a stable plant the
+        closed-loop poles are those of G and of Q).
+    spec : design.LoopSpec, optional
+        The closed-loop specifications stated once (``u_max``, coupling weight, margin, time grid, check grid,
+        decay rate, settling tolerance); keyword arguments given explicitly override it.  The result keeps it
+        (:attr:`QParamResult.spec`) and :func:`design.reduce_pi` takes it from there.
     ridge : float
         Relative Tikhonov term on the column-scaled coefficients (see the module notes).
     dense_omega : array, optional
@@ -569,351 +1309,21 @@ def qparam_design(plant, *, weight=None, basis=None, time_grid=None, freq_grid=N
     Paper sections 2.2-2.4, Table 1; Zhou, Doyle & Glover (1996) §12.1; Boyd & Barratt (1991) ch. 7, 15;
     Kelley (1960) cutting planes; ``docs/method.md`` §12.
     """
-    from ._lti import unwrap_result
-
-    plant = unwrap_result("plant", plant)
-    import cvxpy as cp
-
-    t_start = time.perf_counter()
-    explicit = any(v is not None for v in (basis, time_grid, freq_grid, dense_omega))
-    G, dt = check_plant("plant", plant)
-    poles = np.linalg.eigvals(np.asarray(G.A, dtype=float)) if G.nstates else np.zeros(0)
-    if poles.size and poles.real.max() >= 0:
-        bad = poles[poles.real >= 0]
-        raise ValueError("qparam_design needs a stable plant: the Q-parametrisation in the form K = Q (I - G Q)^-1 "
-                         f"is complete only for stable G, but the plant has {bad.size} pole(s) with Re >= 0, e.g. "
-                         f"{bad[0]:.4g}; use a coprime-factor (observer-based) Youla parametrisation instead")
-    ny, nu = G.noutputs, G.ninputs
-    L, R = check_scaling(scaling, ny, nu)
-    W = as_weight(weight)
-    grids = resolve_grids(preset, plant, W)
-    omega_limit = grids.omega_limit if dt is None else np.pi / dt
-    bas = _as_basis(basis, grids)
-    u_max = check_positive("u_max", u_max)
-    cw = check_nonnegative("coupling_weight", coupling_weight)
-    margin = check_nonnegative("margin", margin)
-    if margin >= 1:
-        raise ValueError(f"margin must be < 1, got {margin}")
-    ridge = check_nonnegative("ridge", ridge)
-    method = check_choice("method", method, {"sdp", "cuts"})
-    refine_factor = check_int("refine_factor", refine_factor, minimum=1)
-    max_rounds = check_int("max_rounds", max_rounds, minimum=1)
-    solver = solver or "CLARABEL"
-    if solver not in cp.installed_solvers():
-        raise ValueError(f"solver must be one of {cp.installed_solvers()}, got {solver!r}")
-    solver_opts = dict(solver_options or {})
-    if time_grid is None:
-        time_grid = grids.time_grid()
-    t, h = check_time_grid(time_grid)
-    omega_d = grids.freq_grid() if freq_grid is None else check_omega("freq_grid", freq_grid, None)
-    dense = grids.dense_omega() if dense_omega is None else check_omega("dense_omega", dense_omega, None)
-    units = "as given" if scaling is None else "scaled loop Gs = L G R (eq. 18); controller returned unscaled"
-
-    # ---- plant realisations (scaled) ------------------------------------------------------------------------
-    # entrywise realisation of a continuous transfer matrix (the paper's count of states); a sampled plant was
-    # replaced by its continuous-time equivalent G
-    plant_c = plant if dt is None else G
-    G_entry = entrywise_statespace(plant_c) if isinstance(plant_c, control.TransferFunction) else G
-    Gs_entry = scale_plant(G_entry, L, R)
-    Gs_min = scale_plant(G, L, R)
-    cols = _column_realisations(plant_c, Gs_entry, L, R)
-
-    # ---- affine maps ----------------------------------------------------------------------------------------
-    maps = affine_maps(cols, Gs_min, bas, t, omega_d, h)
-    nx = maps.n_x
-    c = coupling_matrix(ny, cw)
-    fd, fu = _bidiag_sqrt(t.size, h)
-    Yr = maps.y_rows()                       # (nt, ny, ny, nx)
-    blocks, rhs = [], []
-    for i in range(ny):
-        for k in range(ny):
-            if c[i, k] == 0:
-                continue
-            wgt = np.sqrt(c[i, k])
-            blocks.append(wgt * _apply_F(fd, fu, Yr[:, i, k, :]))
-            rhs.append(wgt * _apply_F(fd, fu, np.full((t.size, 1), float(i == k)))[:, 0])
-    P = np.vstack(blocks)
-    a_vec = np.concatenate(rhs)
-    colnorm = np.linalg.norm(P, axis=0)
-    colnorm[colnorm == 0] = 1.0
-    Dsc = 1.0 / colnorm                      # x = Dsc * z
-    Qr, Rr = np.linalg.qr(np.column_stack([P * Dsc[None, :], a_vec]), mode="reduced")
-    R11, r1 = Rr[:nx, :nx], Rr[:nx, nx]
-    sv = np.linalg.svd(R11, compute_uv=False)
-    rho = ridge * sv[0]
-    # actuator bound: candidate rows on the grid refine_factor times finer (it contains the design grid; the
-    # analytic basis step responses give u exactly there).  Solved by an active set: a working set of rows, and
-    # every row that the solution violates is added, until no row of the full grid is violated -- the solution
-    # is then optimal for the problem with all rows (the others are inactive).
-    t_fine = np.linspace(0.0, t[-1], (t.size - 1) * refine_factor + 1)
-    Ufine = maps.u_rows(bas.step(t_fine)) * Dsc[None, None, None, :]      # (nt_f, nu, ny, nx)
-    nt_f = t_fine.size
-    Upool = Ufine.reshape(-1, nx)
-    start = np.zeros(nt_f, bool)
-    start[::refine_factor * 10] = True
-    start[:refine_factor * 20:refine_factor] = True
-    active = np.flatnonzero(np.repeat(start, nu * ny))
-
-    z = cp.Variable(nx)
-    # quadratic form (not sum_squares): Clarabel's KKT system stays solvable at cond(R11) ~ 1e14 (measured)
-    H = R11.T @ R11 + rho ** 2 * np.eye(nx)
-    H = 0.5 * (H + H.T)
-    objective = cp.quad_form(z, cp.psd_wrap(H)) - 2 * (R11.T @ r1) @ z
-    # the same objective up to the constant r1^T r1, as a second-order cone (fallback formulation)
-    objective_soc = cp.sum_squares(R11 @ z - r1) + rho ** 2 * cp.sum_squares(z) - float(r1 @ r1)
-    groups = {}
-
-    groups["actuator |u| <= u_max"] = []     # filled from the active set at each solve
-
-    if integral_action:
-        G0 = freqresp(Gs_min, np.array([0.0]))[0]
-        if np.linalg.cond(G0) > 1e12:
-            raise ValueError("integral_action needs an invertible plant gain G(0)")
-        Q0 = np.linalg.inv(G0)               # Q(0) = G(0)^-1  <=>  S(0) = 0
-        q0 = bas.freq(np.array([0.0]))[0].real
-        A0 = np.zeros((nu * ny, nx))
-        for j in range(nu):
-            for k in range(ny):
-                A0[j * ny + k, (j * ny + k) * bas.nb:(j * ny + k + 1) * bas.nb] = q0
-        groups["integral action Q(0) = G(0)^-1"] = [(A0 * Dsc[None, :]) @ z == Q0.ravel()]
-
-    omega_set = omega_d.copy()
-
-    def rs_bound(w):
-        return (1.0 - margin) / np.maximum(W(w), 1e-300)
-
-    def t_real(w):
-        Tr = _t_rows(freqresp(Gs_min, w), bas.freq(w), nu, ny, bas.nb) * Dsc[None, None, None, :]
-        return Tr
-
-    rs_cons = []
-    sticky = {"no_chordal": False}           # the formulation without chordal decomposition was needed
-    cuts = []                                # (row vector, bound)
-    n_solves = 0
-    solve_time = 0.0
-    status = "not solved"
-    history = []
-
-    def build_rs_sdp(ws):
-        # real embedding E = [[Re T, -Im T], [Im T, Re T]] (sigma_max(E) = sigma_max(T)), one affine 2n x 2n
-        # expression per frequency built from a single matrix product (fast to compile)
-        Tr = t_real(ws)                                   # (n_w, ny, ny, nx) complex
-        bnd = rs_bound(ws)
-        Em = np.zeros((ws.size, 2 * ny, 2 * ny, nx))
-        Em[:, :ny, :ny] = Tr.real
-        Em[:, :ny, ny:] = -Tr.imag
-        Em[:, ny:, :ny] = Tr.imag
-        Em[:, ny:, ny:] = Tr.real
-        if ny == 1:
-            # SISO: sigma_max(T) = |T|, an exact second-order cone (the 2x2 embedding has a repeated
-            # singular value, which interior-point SDP solvers handle badly)
-            Tn = Tr[:, 0, 0, :] / bnd[:, None]
-            ri = np.stack([Tn.real, Tn.imag], axis=1)     # (n_w, 2, nx)
-            return [cp.norm(ri[m] @ z, 2) <= 1.0 for m in range(ws.size)]
-        Em /= bnd[:, None, None, None]                    # normalised: sigma_max(E / c_m) <= 1
-        big = Em.reshape(ws.size * 4 * ny * ny, nx) @ z
-        cons = []
-        n2 = 4 * ny * ny
-        for m in range(ws.size):
-            E = cp.reshape(big[m * n2:(m + 1) * n2], (2 * ny, 2 * ny), order="C")
-            cons.append(cp.sigma_max(E) <= 1.0)
-        return cons
-
-    def solve_once():
-        nonlocal n_solves, solve_time, status
-        Ux = sp.csr_matrix(Upool[active])   # only the nb coefficients of Q_jk enter u_jk: sparse rows
-        groups["actuator |u| <= u_max"] = [Ux @ z <= u_max, -(Ux @ z) <= u_max]
-        cons = [con for g in groups.values() for con in g]
-        cons += rs_cons
-        if cuts:
-            Cm = np.vstack([cr for cr, _ in cuts])
-            cb = np.array([b for _, b in cuts])
-            cons.append(Cm @ z <= cb)
-        t0 = time.perf_counter()
-        # formulations tried in turn when the interior-point solver hits a numerical error (cond(H) up to
-        # 1/ridge^2): the quadratic form, then the second-order-cone epigraph of the same objective, then (CLARABEL
-        # with MIMO sigma_max cones) the quadratic form without Clarabel's chordal decomposition (see
-        # _no_chordal_options); once that was needed it is tried first in the later solves of this design
-        forms = [("quad_form", objective, solver_opts), ("soc", objective_soc, solver_opts)]
-        nc_opts = _no_chordal_options(solver, solver_opts, rs_cons) if W is not None and ny > 1 else None
-        if nc_opts is not None:
-            nc = ("quad_form without chordal decomposition", objective, nc_opts)
-            forms = [nc] + forms if sticky["no_chordal"] else forms + [nc]
-        for form, obj, opts in forms:
-            prob = cp.Problem(cp.Minimize(obj), cons)
-            st = _solve(prob, solver, opts)
-            if not st.startswith("solver_error"):
-                if opts is nc_opts:
-                    sticky["no_chordal"] = True
-                break
-            history.append({"solve": n_solves, "formulation": form, "status": st})
-        solve_time += time.perf_counter() - t0
-        stats = prob.solver_stats
-        history.append({"solve": n_solves, "status": st, "wall": time.perf_counter() - t0,
-                        "solver_time": None if stats is None else stats.solve_time,
-                        "iterations": None if stats is None else stats.num_iters})
-        n_solves += 1
-        status = st
-        return prob, st
-
-    def infeasible(st):
-        group_names = list(groups)
-        culprit = []
-        if W is not None:
-            group_names.append("robust stability")
-        # find which constraint groups conflict: drop one group at a time
-        for g in list(groups) + (["robust stability"] if W is not None else []):
-            cons = [con for gg, lst in groups.items() if gg != g for con in lst]
-            if g != "robust stability":
-                cons += rs_cons
-            pr = cp.Problem(cp.Minimize(0), cons)
-            st2 = _solve(pr, solver, solver_opts)
-            if st2 in ("optimal", "optimal_inaccurate"):
-                culprit.append(g)
-        names = ", ".join(culprit) if culprit else "the combination of " + ", ".join(group_names)
-        raise SolverError(f"qparam_design: the specifications are infeasible (solver {solver} status {st!r}); "
-                          f"removing any one of these constraint groups makes them feasible: {names}")
-
-    def x_of(zv):
-        return Dsc * zv
-
-    if W is not None and method == "sdp":
-        rs_cons = build_rs_sdp(omega_set)
-    zv = None
-    converged = False
-    n_extensions = 0                         # of the dense grid (2 decades each), over the whole design
-    for rnd in range(max_rounds):
-        # inner loop: cutting planes for robust stability (method "cuts") or one exact solve ("sdp")
-        for it in range(max_cut_iterations if (W is not None and method == "cuts") else 1):
-            prob, st = solve_once()
-            if st in ("infeasible", "infeasible_inaccurate"):
-                infeasible(st)
-            if st not in ("optimal", "optimal_inaccurate") or z.value is None:
-                raise SolverError(f"qparam_design: solver {solver} returned status {st!r}")
-            zv = np.asarray(z.value, dtype=float).copy()
-            if W is None or method == "sdp":
-                break
-            Tr = t_real(omega_set)
-            bnd = rs_bound(omega_set)
-            Tv = Tr @ zv                                  # (n_w, ny, ny) complex
-            Usv, ssv, Vh = np.linalg.svd(Tv)
-            viol = np.flatnonzero(ssv[:, 0] > bnd * (1 + 1e-6))
-            history.append({"round": rnd, "iteration": it, "max_rs_ratio": float(np.max(ssv[:, 0] / bnd)),
-                            "n_violations": int(viol.size), "objective": float(prob.value)})
-            if viol.size == 0:
-                break
-            for m in viol:
-                u1 = Usv[m, :, 0]
-                v1 = Vh[m, 0, :].conj()
-                row = np.einsum("i,ikx,k->x", u1.conj(), Tr[m], v1).real
-                cuts.append((row, bnd[m]))
-        else:
-            raise SolverError(f"qparam_design: the cutting-plane sequence did not converge in "
-                              f"{max_cut_iterations} QPs (last status {status!r})")
-        changed = False
-        # actuator bound between the samples: the analytic basis gives u exactly on a finer grid
-        uf = (Upool @ zv).reshape(nt_f, nu * ny)
-        over = np.abs(uf) > u_max * (1 + 1e-6)
-        if over.any():
-            # per channel: the local maxima of |u| above the bound (and their neighbours) join the working set
-            au = np.abs(uf)
-            pk = over.copy()
-            pk[1:] &= au[1:] >= au[:-1]
-            pk[:-1] &= au[:-1] >= au[1:]
-            n_idx, ch = np.nonzero(pk)
-            new = []
-            for dn in (-1, 0, 1):
-                nn = np.clip(n_idx + dn, 0, nt_f - 1)
-                new.append(nn * (nu * ny) + ch)
-            active = np.union1d(active, np.concatenate(new))
-            changed = True
-        # robust stability on the dense grid (extended where its largest value falls on an end of it)
-        if W is not None:
-            Td = t_real(dense) @ zv
-            ratio = sigma_max(Td) * W(dense) / (1.0 - margin)
-            while n_extensions < 3:
-                kmax = int(np.argmax(ratio))
-                if 0 < kmax < dense.size - 1:
-                    break
-                dense, n_new = extend_grid(dense, "low" if kmax == 0 else "high", limit=omega_limit)
-                if n_new == 0:
-                    break
-                n_extensions += 1
-                Td = t_real(dense) @ zv
-                ratio = sigma_max(Td) * W(dense) / (1.0 - margin)
-            badw = np.flatnonzero(ratio > 1 + 1e-3)
-            if badw.size:
-                # add the local maxima of the violation (one per numerically flat stretch, see _violation_peaks)
-                loc = _violation_peaks(ratio, badw)
-                new_w = np.setdiff1d(dense[loc], omega_set)
-                if new_w.size:
-                    omega_set = np.sort(np.concatenate([omega_set, new_w]))
-                    if method == "sdp":
-                        rs_cons = rs_cons + build_rs_sdp(new_w)
-                    changed = True
-        history.append({"round": rnd, "u_peak_fine": float(np.max(np.abs(uf))), "n_active_u": int(active.size),
-                        "n_design_frequencies": int(omega_set.size)})
-        if not changed:
-            converged = True
-            break
-    if not converged:
-        status = f"{status}; NOT converged in max_rounds = {max_rounds} (see u_peak_fine and rs_index)"
-        import warnings
-        warnings.warn(f"qparam_design: the constraint refinement did not converge in {max_rounds} rounds; the "
-                      "reported u_peak_fine / rs_index show how far the result is from the specifications",
-                      RuntimeWarning, stacklevel=2)
-
-    x = x_of(zv)
-    X = x.reshape(nu, ny, bas.nb)
-    u_d = maps.u(x)
-    y_d = maps.y(x)
-    e_d = np.eye(ny)[None] - y_d
-    ise = 0.0
-    for i in range(ny):
-        for k in range(ny):
-            dg, od = foh_matrix(t.size, h)
-            ev = e_d[:, i, k]
-            ise += c[i, k] * float(np.sum(dg * ev * ev) + 2 * np.sum(od * ev[:-1] * ev[1:]))
-    u_peak = float(np.max(np.abs(u_d)))
-    u_peak_fine = float(np.max(np.abs(Upool @ zv)))
-
-    # ---- realisations of Q and K0 ---------------------------------------------------------------------------
-    Qss = _q_statespace(X, bas)
-    Ks = _k0_statespace(Qss, Gs_min)
-    try:
-        Ks_min = control.minreal(Ks, tol=1e-9, verbose=False)
-        # keep the reduction only if it leaves the frequency response intact
-        wt = np.geomspace(dense[0] / 100, dense[-1], 200)
-        err = np.max(np.abs(freqresp(Ks_min, wt) - freqresp(Ks, wt))) / max(np.max(np.abs(freqresp(Ks, wt))), 1e-300)
-        if not (err < 1e-6):
-            Ks_min = Ks
-    except Exception:  # pragma: no cover - slycot failure: keep the structured realisation
-        Ks_min = Ks
-    order_paper = nu * ny * bas.n_dynamic + Gs_entry.nstates
-    K = unscale_controller(Ks_min, L, R)
-    K = control.ss(K.A, K.B, K.C, K.D, inputs=[f"e_{o}" for o in G.output_labels], outputs=list(G.input_labels),
-                   name="K0")
-    Ks_named = control.ss(Ks_min.A, Ks_min.B, Ks_min.C, Ks_min.D, name="K0_scaled")
-    chk = evaluate_loop(Gs_min, Ks_min, weight=W, t=t_fine, omega=dense, coupling_weight=cw, name="K0",
-                        units=units, delay_margin=True, omega_limit=omega_limit)
-    dense = chk.omega                        # extended by the check if the largest sigma(T)|l| was at an end
-    if W is not None:
-        Td = t_real(dense) @ zv
-        v = sigma_max(Td) * W(dense)
-        km = int(np.argmax(v))
-        rs, wrs = float(v[km]), float(dense[km])
-        Tdes = t_real(omega_set) @ zv
-        rs_des = float(np.max(sigma_max(Tdes) * W(omega_set)))
-    else:
-        rs = wrs = rs_des = None
-    return QParamResult(controller=K, controller_scaled=Ks_named, Q=Qss, x=X, basis=bas, order=order_paper,
-                        order_minimal=int(Ks_min.nstates), ise=float(ise), u_peak=u_peak, u_peak_fine=u_peak_fine,
-                        rs_index=rs, rs_index_design=rs_des, omega_rs=wrs, t=t, y=y_d, u=u_d, e=e_d,
-                        freq_grid=omega_set, check=chk, units=units, u_max=u_max, margin=margin, status=status,
-                        solver=solver, method=method, n_solves=n_solves, n_cuts=len(cuts), solve_time=solve_time,
-                        time=time.perf_counter() - t_start,
-                        scaling=None if scaling is None else (L, R), history=history,
-                        grids=_grids_used(grids, t, omega_d, dense, bas, explicit), dt=dt)
+    kw = dict(weight=weight, basis=basis, time_grid=time_grid, freq_grid=freq_grid, u_max=u_max,
+              coupling_weight=coupling_weight, solver=solver, scaling=scaling, method=method, margin=margin,
+              integral_action=integral_action, ridge=ridge, dense_omega=dense_omega, refine_factor=refine_factor,
+              max_rounds=max_rounds, max_cut_iterations=max_cut_iterations, solver_options=solver_options,
+              preset=preset, decay_rate=decay_rate, spec=spec)
+    settle_from = 0.0
+    for _ in range(SETTLE_DOUBLINGS + 1):
+        try:
+            return _qparam_design(plant, settle_from=settle_from, **kw)
+        except _SettleInfeasible as exc:
+            # the plant cannot settle to settle_tol by then under the other specifications: require it later
+            settle_from = 2.0 * exc.t_on
+            last = exc
+    raise SolverError(f"qparam_design: the specifications are infeasible with the settled-error requirement even "
+                      f"from t = {last.t_on:.3g} s on ({last}); raise spec settle_tol or pass integral_action=False")
 
 
 def _grids_used(grids: DesignGrids, t, omega_d, dense, bas: QBasis, explicit: bool) -> DesignGrids:
@@ -944,7 +1354,10 @@ def _q_statespace(X, bas: QBasis) -> control.StateSpace:
         for k in range(ny):
             C[j, k * nq:(k + 1) * nq] = X[j, k] @ c
             D[j, k] = X[j, k] @ d
-    return control.ss(A, B, C, D, name="Q")
+    # a basis state no output uses (a coefficient fixed at 0 by the decay rate) is dropped: A is diagonal, so
+    # this is exact, and the unused mode does not appear among the closed-loop poles
+    keep = np.flatnonzero(np.any(C != 0, axis=0))
+    return control.ss(A[np.ix_(keep, keep)], B[keep], C[:, keep], D, name="Q")
 
 
 def _k0_statespace(Qss, G) -> control.StateSpace:

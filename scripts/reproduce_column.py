@@ -11,7 +11,8 @@ Stages (one progress line each, with its time):
 5. invalidation on the data (Poolla et al. 1994, ``invalidate``, ``frequency_bounds``) plus the 170 s delay bound;
 6. ``l_Delta`` and its fitted rational weight (``combine_uncertainty``, ``fit_weight``);
 7. Q-parametrisation design with Table 1's parameters (``design.qparam_design``);
-8. PI reduction (``design.reduce_pi``);
+8. PI controller (``design.reduce_pi``): reduced from K0, or tuned in closed loop where the reduction misses a
+   specification (``pi.method`` in the report: ``"reduced"`` or ``"tuned"``);
 9. checks of K0, the PI and the paper's PI (eq. 22) on the identified model, all evaluated the same way
    (``design.check``, scaled loop, convention B of ``docs/method.md`` §1);
 10. closed-loop simulation on the surrogate plant (setpoint change and heat-flow step, section 4.5 / Fig. 9);
@@ -53,6 +54,11 @@ WEIGHT_AT = (1e-4, 1e-3, 1e-2)
 L_CEILING = 10.0
 #: the rational weight is fitted up to this frequency [rad/s] (above the closed-loop bandwidth, below Nyquist)
 W_FIT_MAX = 0.05
+#: below the informed band the data bound grows as 1/omega up to this level (kept below 1 so that integral action
+#: stays admissible: a bound >= 1 at DC would say no controller with integral action is robustly stable)
+L_LOW_CEILING = 0.8
+#: orders of the fitted shape W_m and of the rational weight l_Delta (complex pole-zero pairs allowed)
+SHAPE_ORDER, WEIGHT_ORDER = 6, 5
 #: the band of the relH2 comparison with eq. (19) [rad/s], 50 log-spaced points
 RELH2_BAND = (1e-4, 1e-2, 50)
 
@@ -290,11 +296,13 @@ def stage_invalidate(ctx):
     sd = frequency_bounds(Gs_ss, data, omega=w, method="smith-doyle", noise_bound=alpha)
     cf = frequency_bounds(Gs_ss, omega=w, method="confidence", estimate=ctx["gobf_result"])
     ctx["fb_sd"], ctx["fb_conf"] = sd, cf
+    band = _informed_band(data)
     l_sd, l_cf = _fill_low(w, sd.bound), _fill_low(w, cf.bound)
-    l_est = np.minimum(_envelope(w, np.maximum(l_sd, l_cf)), L_CEILING)
+    l_est = np.minimum(_envelope(w, _fill_low(w, np.maximum(l_sd, l_cf), band[0])), L_CEILING)
     ctx["omega_w"], ctx["l_sd"], ctx["l_cf"], ctx["l_est"] = w, l_sd, l_cf, l_est
+    ctx["informed_band"] = band
     fit = w <= W_FIT_MAX
-    shape = fit_weight(w[fit], l_est[fit], order=3)
+    shape = fit_weight(w[fit], l_est[fit], order=SHAPE_ORDER)
     ctx["shape"] = shape.weight
     ctx["shape_overbound"] = float(shape.overbound)
     # (a) time-domain invalidation (Poolla et al. 1994) of the reduced model on the record with that shape:
@@ -332,9 +340,18 @@ def stage_invalidate(ctx):
             f"noise bound {a_inv:.3g}); Smith-Doyle and confidence bounds on {w.size} frequencies")
 
 
-def _fill_low(w, b):
-    """Fill NaN (no information) below the first informed frequency with the largest informed value there,
-    and elsewhere by log-log interpolation: a bound must not vanish where the data say nothing."""
+def _informed_band(data):
+    """The band [rad/s] where the filtered record carries information: from the higher of its lowest resolved
+    frequency ``2 pi / T`` and the GF prefilter's corner, to the Nyquist frequency ``pi / dt``."""
+    T = data.n_samples * data.dt
+    return max(2 * np.pi / T, GF_CORNER), np.pi / data.dt
+
+
+def _fill_low(w, b, w_lo=None):
+    """Fill NaN (no information) inside the informed band by log-log interpolation and below its first informed
+    frequency with the largest informed value there; below *w_lo* (the informed band's lower edge) the bound
+    then grows as ``b(w_lo) w_lo / w`` up to ``L_LOW_CEILING``: a bound must not stay flat where the data say
+    nothing."""
     b = np.array(b, dtype=float)
     ok = np.isfinite(b)
     if not ok.any():
@@ -343,14 +360,21 @@ def _fill_low(w, b):
     b[:first] = np.nanmax(b[first:first + 5])
     ok = np.isfinite(b)
     b[~ok] = np.exp(np.interp(np.log(w[~ok]), np.log(w[ok]), np.log(np.maximum(b[ok], 1e-12))))
+    if w_lo is not None:
+        at = float(np.exp(np.interp(np.log(w_lo), np.log(w), np.log(np.maximum(b, 1e-12)))))
+        low = w < w_lo
+        b[low] = np.maximum(b[low], np.minimum(L_LOW_CEILING, at * w_lo / w[low]))
     return b
 
 
 def _envelope(w, b, half_width=0.15):
-    """Upper envelope over +-*half_width* decades: a rational weight of low order cannot follow (and need not
-    follow) the bin-to-bin scatter of a data bound, but it must cover it."""
+    """A smooth upper envelope: the running maximum over +-*half_width* decades, averaged in log over the same
+    window, and never below *b* itself.  A rational weight of low order cannot follow (and need not follow) the
+    bin-to-bin scatter of a data bound, nor the steps of a running maximum, but it must cover every sample."""
     lw = np.log10(w)
-    return np.array([np.max(b[np.abs(lw - x) <= half_width]) for x in lw])
+    stair = np.array([np.max(b[np.abs(lw - x) <= half_width]) for x in lw])
+    smooth = np.exp([np.mean(np.log(np.maximum(stair[np.abs(lw - x) <= half_width], 1e-300))) for x in lw])
+    return np.maximum(smooth, b)
 
 
 def stage_weight(ctx):
@@ -359,12 +383,18 @@ def stage_weight(ctx):
     combine = _need(sysid, "combine_uncertainty", "sysid/_weights.py")
     fit_weight = _need(sysid, "fit_weight", "sysid/_weights.py")
     w = ctx["omega_w"]
-    # the invalidation part: the data bound, and never below the level the time-domain invalidation certifies
-    l_m = np.maximum(ctx["l_est"], ctx["gamma_min"] * _mag(ctx["shape"], w))
+    # the invalidation part: the data bound, and inside the informed band never below gamma_min |W_m|, the level
+    # the time-domain invalidation certifies consistent with the record (levels below gamma_lower |W_m| are
+    # invalidated); outside the band the record, hence the invalidation, says nothing
+    lo, hi = ctx["informed_band"]
+    certified = np.where((w >= lo) & (w <= hi), ctx["gamma_min"] * _mag(ctx["shape"], w), 0.0)
+    l_m = np.maximum(ctx["l_est"], certified)
+    ctx["l_m_certified"] = certified
+    ctx["l_m_raised_by_invalidation"] = int(np.sum(certified > ctx["l_est"]))
     l_theta = sysid.delay_bound(w, sysid.paper.DELAY_MAX)
     l_delta = combine(l_m, l_theta, rule="sum")
     fit = w <= W_FIT_MAX
-    wf = fit_weight(w[fit], l_delta[fit], order=4)
+    wf = fit_weight(w[fit], l_delta[fit], order=WEIGHT_ORDER)
     W = wf.weight
     ctx["l_m"], ctx["l_theta"], ctx["l_delta"] = l_m, l_theta, l_delta
     ctx["weight"] = W
@@ -373,7 +403,8 @@ def stage_weight(ctx):
     ctx["weight_at"] = at
     ctx["weight_overbound"] = float(wf.overbound)
     return ("|l_Delta| = " + ", ".join(f"{v:.3g} at {k} rad/s" for k, v in at.items())
-            + f" (4th-order fit, over-bound {wf.overbound:.0%})")
+            + f" (order-{wf.order} fit, over-bound {wf.overbound:.0%}; informed band "
+            f"{_f(ctx['informed_band'][0])}..{_f(ctx['informed_band'][1])} rad/s)")
 
 
 def stage_qparam(ctx):
@@ -387,8 +418,9 @@ def stage_qparam(ctx):
     # the paper's Table 1 grids and basis, explicitly (the package's defaults follow the plant's time scales)
     res = qparam(ctx["G"], weight=ctx["weight"], scaling=(ctx["L"], ctx["R"]), preset=design.PAPER_TABLE1, **kw)
     ctx["k0"] = res
-    return (f"K0 order {res.order} (minimal {res.order_minimal}), ISE {res.ise:.4g}, peak |u_s| {res.u_peak:.3g}, "
-            f"rs_index {res.rs_index:.3g}")
+    return (f"K0 order {res.order} (minimal {res.order_minimal}), ISE {res.ise:.4g}, continuous peak |u_s| "
+            f"{res.u_peak_continuous:.7g}, rs_index {res.rs_index:.3g} on [0, inf), max Re pole "
+            f"{res.max_real_pole:.3g} rad/s (integral action, decay rate {res.decay_rate:g} rad/s)")
 
 
 def stage_pi(ctx):
@@ -407,7 +439,7 @@ def stage_pi(ctx):
     ctx["Ks_pi"] = _sandwich(res.controller, np.linalg.inv(ctx["R"]), np.linalg.inv(ctx["L"]))
     ctx["kp"], ctx["ki"] = np.asarray(res.kp), np.asarray(res.ki)
     a = np.asarray(res.a)
-    return (f"PI ({res.stage}) kp = [{', '.join(f'{v:.4g}' for v in ctx['kp'].ravel())}], a = "
+    return (f"PI ({res.method}: {res.stage}) kp = [{', '.join(f'{v:.4g}' for v in ctx['kp'].ravel())}], a = "
             f"[{', '.join(f'{v:.3g}' for v in a.ravel())}] rad/s; Enns index {float(res.enns_index):.3g}")
 
 
@@ -472,10 +504,17 @@ def _fig_uncertainty(ctx, path):
 
     w = ctx["omega_w"]
     fig, ax = plt.subplots(figsize=(7, 4.5))
+    lo, hi = ctx["informed_band"]
+    ax.axvspan(w[0], lo, color="0.9", lw=0, label="outside the informed band (l_m: stated growth, not data)")
+    if hi < w[-1]:
+        ax.axvspan(hi, w[-1], color="0.9", lw=0)
     ax.loglog(w, ctx["l_m"], label="data bound l_m (Smith-Doyle, confidence, Poolla)")
+    ax.loglog(w, np.maximum(ctx["l_m_certified"], 1e-12), "g-.", lw=1,
+              label=f"gamma_min |W_m| (consistent level, gamma_min = {ctx['gamma_min']:.3g})")
     ax.loglog(w, ctx["l_theta"], label="delay bound 2 sin(w 170 s / 2)")
     ax.loglog(w, ctx["l_delta"], "k", lw=2, label="l_Delta = l_m + l_theta")
-    ax.loglog(w, _mag(ctx["weight"], w), "r--", label="fitted weight")
+    ax.loglog(w, _mag(ctx["weight"], w), "r--",
+              label=f"fitted weight (order {ctx['weight_fit'].order}, over-bound {ctx['weight_overbound']:.0%})")
     import sysid
 
     e = _rel_error_output_mult(_scaled(sysid.paper.plant(), ctx["L"], ctx["R"]), ctx["Gs"], w)
@@ -522,7 +561,8 @@ def _fig_steps(ctx, path):
 
     from design._check import plot_steps
 
-    curves = [(c.t, c.y, c.u, name) for c, name in ((ctx["check_k0"], "K0"), (ctx["check_pi"], "PI (this run)"),
+    pi_label = f"PI ({ctx['pi_result'].method} in this run)"
+    curves = [(c.t, c.y, c.u, name) for c, name in ((ctx["check_k0"], "K0"), (ctx["check_pi"], pi_label),
                                                      (ctx["check_paper"], "paper PI (eq. 22)"))]
     axs = plot_steps(curves, units="-")
     fig = np.asarray(axs).flat[0].figure
@@ -545,7 +585,9 @@ def _fig_bode(ctx, path):
         for j in range(2):
             ax = axs[i, j]
             ax.loglog(w, np.abs(K0[:, i, j]), label=f"K0 (Q design, order {int(ctx['k0'].order)})")
-            ax.loglog(w, np.abs(Kp[:, i, j]), "--", label="PI (reduced from K0)")
+            ax.loglog(w, np.abs(Kp[:, i, j]), "--", label=("PI (tuned in closed loop)"
+                                                            if ctx["pi_result"].method == "tuned"
+                                                            else "PI (reduced from K0)"))
             # K_ij maps the error of output j to input i
             ax.set_title(f"K{i + 1}{j + 1}: e_{OUTPUTS[j]} -> {INPUTS[i]} (unscaled)", fontsize=9)
             num = "1" if d.input_units[i] in ("-", "") else f"({d.input_units[i]})"
@@ -566,7 +608,8 @@ def _fig_closed_loop(ctx, path):
     gen = _generator()
     d = ctx["data"]
     fig, axs = plt.subplots(5, 1, figsize=(8, 10), sharex=True)
-    for res, lab in ((ctx["cl_pi"], "PI (this run)"), (ctx["cl_paper"], "paper PI (eq. 22)")):
+    for res, lab in ((ctx["cl_pi"], f"PI ({ctx['pi_result'].method} in this run)"),
+                     (ctx["cl_paper"], "paper PI (eq. 22)")):
         for i in range(2):
             axs[i].plot(res.t, res.y[:, i], lw=0.8, label=lab)
         for j in range(2):
@@ -627,29 +670,41 @@ def _report_dict(ctx):
         "uncertainty": {"gamma_min": ctx["gamma_min"], "gamma_lower": ctx["gamma_lower"],
                         "weight_at": ctx["weight_at"], "delay_max_s": sysid.paper.DELAY_MAX, "rule": "sum",
                         "invalidation": {"structure": "output-multiplicative",
-                                         "weight_shape": "W_m: 3rd-order fit of the data bound",
+                                         "weight_shape": f"W_m: order-{SHAPE_ORDER} fit of the data bound",
                                          "shape_overbound": ctx["shape_overbound"],
                                          "n_samples": ctx["inv_samples"], "dt": ctx["inv_dt"],
                                          "noise_bound": ctx["inv_alpha"],
                                          "noise_bound_estimated": ctx["inv_alpha_estimated"],
                                          "residual_norm": ctx["inv_residual_norm"],
                                          "failed_attempts": ctx["inv_failures"]},
-                        "l_m": "max(data bound, gamma_min |W_m|); data bound = upper envelope (+-0.15 decade) of "
-                               "max(Smith-Doyle bound on the record, GOBF 95 % confidence bound), capped at "
-                               f"{L_CEILING:g}",
-                        "weight_order": 4, "weight_overbound": ctx["weight_overbound"],
+                        "l_m": "max(data bound, gamma_min |W_m|); data bound = smooth upper envelope (running "
+                               "maximum over +-0.15 decade, averaged in log, never below a sample) of max(Smith-Doyle "
+                               "bound on the record, GOBF 95 % confidence bound), grown as 1/omega below the informed "
+                               f"band up to {L_LOW_CEILING:g}, capped at {L_CEILING:g}",
+                        "informed_band_rad_s": [float(x) for x in ctx["informed_band"]],
+                        "informed_band_meaning": "from max(2 pi / record length, GF corner) to the Nyquist frequency; "
+                                                 "outside it l_m is not a data-based bound but a stated growth rule",
+                        "l_m_raised_by_invalidation": ctx["l_m_raised_by_invalidation"],
+                        "weight_order": int(ctx["weight_fit"].order), "weight_overbound": ctx["weight_overbound"],
+                        "weight_overbound_meaning": "max over the fit band's samples of |W(jw)| / l_Delta(w) - 1 "
+                                                    "(|W| >= l_Delta at every sample)",
                         "weight_fit_band_rad_s": [float(ctx["omega_w"][0]), W_FIT_MAX],
                         "weight_zpk": {"zeros": np.roots(np.squeeze(ctx["weight"].num[0][0])).tolist(),
                                        "poles": np.roots(np.squeeze(ctx["weight"].den[0][0])).tolist(),
                                        "gain_at_0": float(_mag(ctx["weight"], np.array([1e-12]))[0])}},
         "k0": {"order": int(ctx["k0"].order), "ise": float(ck0.ise), "u_peak": float(ck0.u_peak),
                "rs_index": float(ck0.rs_index), "stable": bool(ck0.stable),
-               "design_ise": float(ctx["k0"].ise)},
+               "design_ise": float(ctx["k0"].ise), "max_real_pole": float(ck0.spectral_abscissa),
+               "decay_rate": float(ctx["k0"].decay_rate), "integral_action": bool(ctx["k0"].integral_action),
+               "u_peak_continuous": float(ck0.u_peak), "t_horizon": ck0.t_horizon, "e_horizon": ck0.e_horizon,
+               "ise_horizon": ck0.ise_horizon, "rs_dc": ck0.rs_dc, "status": str(ctx["k0"].status)},
         "pi": {"kp": ctx["kp"].tolist(), "ki": ctx["ki"].tolist(), "a": (ctx["ki"] / ctx["kp"]).tolist(),
                "ise": float(cpi.ise), "u_peak": float(cpi.u_peak), "rs_index": float(cpi.rs_index),
                "omega_rs": float(cpi.omega_rs), "l_delta_at_omega_rs": float(_mag(ctx["weight"],
                                                                                  np.array([cpi.omega_rs]))[0]),
                "enns_index": float(ctx["pi_result"].enns_index), "stage": str(ctx["pi_result"].stage),
+               "method": str(ctx["pi_result"].method), "max_real_pole": float(cpi.spectral_abscissa),
+               "e_horizon": cpi.e_horizon,
                "stable": bool(cpi.stable),
                "ise_ratio_to_k0": float(cpi.ise / ck0.ise),
                "stable_on_surrogate": bool(ctx["cl_pi"].stable), "surrogate": ctx["cl_pi"].to_dict()},
@@ -686,6 +741,14 @@ def _f(x):
 def _ranges(freqs):
     """``"a..b rad/s"`` text of a sorted list of grid frequencies (consecutive runs are not resolved: one range)."""
     return f"{_f(freqs[0])}..{_f(freqs[-1])} rad/s" if len(freqs) > 1 else f"{_f(freqs[0])} rad/s"
+
+
+def _eq19_reason(rep):
+    """Why the eq. (19) row is met, and which part of the band rests on data."""
+    lo, hi = rep["uncertainty"]["informed_band_rad_s"]
+    return (f"met; the record informs {_f(lo)}..{_f(hi)} rad/s (2 pi / {rep['model']['record_length_s']:g} s and the "
+            f"GF corner {_f(GF_CORNER)} rad/s below, Nyquist above); below {_f(lo)} rad/s l_Delta covers eq. (19) "
+            f"through the stated growth rule (b(w_lo) w_lo / w up to {L_LOW_CEILING:g}), not through data")
 
 
 def _targets(rep):
@@ -725,7 +788,7 @@ def _targets(rep):
                    f"{m['eq19_error_over_l_delta_max']:.2g} times it), because the {m['record_length_s']:g} s record "
                    f"(lowest resolved frequency {_f(2 * np.pi / m['record_length_s'])} rad/s) and the GF prefilter "
                    f"(corner {_f(GF_CORNER)} rad/s) carry almost no information there: l_Delta there rests on the "
-                   "GOBF confidence region and on the data bound held at its lowest informed value")
+                   "GOBF confidence region and on the stated growth of the data bound below the informed band")
         else:
             why = (f"on {_ranges(outside)} the relative error of eq. (19) exceeds this run's l_Delta (up to "
                    f"{m['eq19_error_over_l_delta_max']:.2g} times it), so the data bound there is smaller than "
@@ -734,7 +797,8 @@ def _targets(rep):
         "check": "eq. (19) inside this run's model with its uncertainty l_Delta, on 1e-4..1e-2 rad/s",
         "paper": "eq. (19) with l_Delta of Fig. 5",
         "this_run": (f"inside on {_f(band[0])}..{_f(band[1])} rad/s" if band else "inside nowhere"),
-        "value": band, "band_asked_rad_s": [1e-4, 1e-2], "met": ok, "why": why}
+        "value": band, "band_asked_rad_s": [1e-4, 1e-2], "met": ok, "why": why,
+        "reason": why if not ok else _eq19_reason(rep)}
 
     ok = bool(pi["stable_on_surrogate"])
     out["pi_stabilises_surrogate"] = {
@@ -761,7 +825,7 @@ def _targets(rep):
             "the PI's scaled inputs exceed 2 on the surrogate only, because the bound is enforced for unit "
             "set-point steps on the identified model, and the surrogate adds a heat-flow disturbance, a varying "
             "delay and a nonlinearity" if where == ["the surrogate"] else
-            f"the PI returned by the reduction (stage '{pi['stage']}') does not keep the scaled inputs of the "
+            f"the PI ({pi['method']}, stage '{pi['stage']}') does not keep the scaled inputs of the "
             f"identified model's unit steps within 2, so it violates the actuator bound on {' and '.join(where)}")}
 
     ok = bool(pi["rs_index"] < 1.0)
@@ -781,12 +845,42 @@ def _targets(rep):
         "why": None if ok else (f"under the actuator and robustness constraints a PI (8 parameters, Enns index "
                                 f"{pi['enns_index']:.3g}) follows the order-{k0['order']} K0 only this closely")}
 
+    out["k0_steady_state"] = _k0_target(k0)
+    for key in DESIGN_TARGETS:
+        if key in out:
+            out[key]["reason"] = out[key].get("why")
+
     total = rep["timings"].get("total")
     limit = 30.0 if rep["quick"] else 180.0
     out["run_time_s"] = {"check": "total run time [s]", "paper": None, "this_run": None if total is None else
                          f"{total:.1f} s", "value": total, "limit": limit,
                          "met": None if total is None else bool(total <= limit), "why": None}
     return out
+
+
+#: the rows of the targets table that concern the design (K0 and the PI)
+DESIGN_TARGETS = ("k0_steady_state", "pi_stabilises_surrogate", "u_s_peak_setpoint_le_2", "rs_index_lt_1",
+                  "ise_within_1.5_k0")
+
+
+def _k0_target(k0):
+    """K0's steady state and actuator bound: every closed-loop pole at or left of the decay rate, the set-point error
+    settled at the horizon of the slowest mode, the continuous-time peak of the scaled inputs within 2."""
+    tol = 1e-9 * max(k0["decay_rate"], 1e-300)
+    checks = {"max_real_pole": k0["max_real_pole"] <= -k0["decay_rate"] + tol,
+              "e_horizon": k0["e_horizon"] is not None and k0["e_horizon"] <= 1e-3,
+              "u_peak": k0["u_peak_continuous"] <= 2.0 + 1e-6, "integral_action": k0["integral_action"]}
+    ok = bool(all(checks.values()))
+    failed = [k for k, v in checks.items() if not v]
+    return {"check": "K0: integral action, every closed-loop pole <= -decay rate, |e| <= 1e-3 at the horizon of the "
+                     "slowest mode, continuous-time peak abs(u_s) <= 2",
+            "paper": "set-point tracking with abs(u_s) <= 2 (Table 1)",
+            "this_run": (f"max Re pole {k0['max_real_pole']:.3g} rad/s (decay rate {k0['decay_rate']:.3g}), |e| = "
+                         f"{k0['e_horizon']:.2g} at {k0['t_horizon']:.3g} s, peak abs(u_s) = "
+                         f"{k0['u_peak_continuous']:.7g}"),
+            "value": k0["max_real_pole"], "met": ok,
+            "why": None if ok else f"not met: {', '.join(failed)} (figures in report.json k0)",
+            "reason": None if ok else f"not met: {', '.join(failed)} (figures in report.json k0)"}
 
 
 def _report_md(rep):

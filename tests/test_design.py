@@ -49,7 +49,10 @@ def test_check_reproduces_paper_reference_numbers(paper_check):
     assert r.rs_index == pytest.approx(ref["rs_index_delay_only_3rd_order_weight"], abs=5e-4)
     # method.md §10 (convention B): delay alone tolerated up to about 269 s
     assert r.delay_tolerated == pytest.approx(269, abs=2)
-    assert r.t.size == 30001 and r.omega.size == 2000
+    # the grid reaches a hundred times below the slowest closed-loop pole (Table 1's 2000 points, plus that)
+    assert r.t.size == 30001 and r.omega[-1] == pytest.approx(10.0) and r.omega[0] <= abs(r.poles[0].real) / 100
+    assert r.omega.size > 2000 and r.sigma_T_dc == pytest.approx(1.0) and r.sigma_S_dc < 1e-12
+    assert r.max_real_pole == r.spectral_abscissa and r.as_dict()["max_real_pole"] == r.spectral_abscissa
     assert "scaled" in r.units and "stable: True" in r.summary()
     df = r.to_dataframe()
     assert df.shape == (30001, 9)
@@ -58,7 +61,11 @@ def test_check_reproduces_paper_reference_numbers(paper_check):
 def test_check_convention_A_matches_method_note():
     # method.md §10, convention A (printed G and K read as scaled): peak |u_s| = 1.20, ISE = 1076, rs 0.843
     r = design.check(sysid.paper.plant(), sysid.paper.pi_controller(), sysid.delay_weight(170, 3), preset="paper")
-    assert r.u_peak == pytest.approx(1.203, abs=2e-3)
+    assert r.u_peak_grid == pytest.approx(1.203, abs=2e-3)
+    # over the whole signal (to the horizon of the slowest mode) the input still rises towards its steady state
+    # u(inf) = G(0)^-1 (integral action), which is larger than anything on the 30000 s grid
+    u_inf = np.abs(np.linalg.inv(control.dcgain(sysid.paper.plant()))).max()
+    assert r.u_peak == pytest.approx(u_inf, rel=1e-9) and r.t_u_peak == np.inf
     assert r.ise == pytest.approx(1076, rel=2e-3)
     assert r.rs_index == pytest.approx(0.843, abs=2e-3)
     assert r.units == "as given"
@@ -240,7 +247,7 @@ def test_reduce_pi_recovers_an_exact_pi():
                          check_time_grid=np.linspace(0, 600, 601), u_max=5.0)
     assert np.allclose(r.kp, kp, atol=1e-8) and np.allclose(r.ki, ki, atol=1e-9)
     assert r.enns_index < 1e-6 and r.enns_met
-    assert r.stage == "enns-constrained fit"
+    assert r.stage == "enns-constrained fit" and r.method == "reduced" and "PI reduced from K0" in r.summary()
     assert r.stable
     assert isinstance(r.controller, control.TransferFunction)
     assert np.allclose(r.a, ki / kp)
@@ -267,25 +274,42 @@ def test_weight_from_samples_matches_model():
 
 def test_unstable_plant_is_refused_with_reason():
     G = control.tf([1.0], [1.0, -0.01])
-    with pytest.raises(ValueError, match="needs a stable plant"):
+    with pytest.raises(ValueError, match=r"needs a stable plant.*plant has 1 pole\(s\) with Re >= 0: 0\.01 rad/s"):
         design.qparam_design(G)
-    with pytest.raises(ValueError, match="stable plant"):
+    with pytest.raises(ValueError, match=r"stable.*: 0 rad/s"):
         design.qparam_design(control.tf([1.0], [1.0, 0.0]))       # integrator: pole on the axis
+    two = control.tf([1.0], [1.0, -0.02, 4.0])                     # an unstable complex pair
+    with pytest.raises(ValueError, match=r"2 pole\(s\) with Re >= 0: 0\.01\+2j, 0\.01-2j"):
+        design.qparam_design(two)
+
+
+@pytest.mark.parametrize("fn", ["qparam_design", "reduce_pi"])
+def test_a_weight_at_least_one_everywhere_is_refused(fn):
+    G = _siso_plant()
+    W = control.tf([1.5], [1.0])
+    with pytest.raises(ValueError, match="no controller can be robustly stable"):
+        if fn == "qparam_design":
+            design.qparam_design(G, weight=W)
+        else:
+            design.reduce_pi(G, control.tf([1.0], [1.0, 0.0]), weight=W)
+    # a weight below 1 somewhere is accepted (|l| = 1.5 at DC only)
+    design.check(G, control.tf([0.2], [1.0, 0.0]), control.tf([1.5], [10.0, 1.0]))
 
 
 def test_infeasible_specs_name_the_constraint_group_and_status():
     # offset-free tracking makes T(0) = I, while a flat uncertainty bound of 1.5 needs sigma(T) <= 0.98/1.5 at
     # every design frequency, down to 1e-12 rad/s (below the basis' eps, where the integral action shows)
     G = _siso_plant()
+    W = control.tf([1.5], [1.0, 1.0])          # 1.5 at DC, below 1 above 1.1 rad/s
     with pytest.raises(SolverError, match=r"infeasible \(solver CLARABEL status 'infeasible.*"
                                           r"integral action.*robust stability"):
-        design.qparam_design(G, weight=control.tf([1.5], [1.0]), integral_action=True,
+        design.qparam_design(G, weight=W, integral_action=True,
                              freq_grid=np.logspace(-12, 0, 25), basis={"nb": 6, "w_min": 1e-2, "w_max": 1.0},
                              time_grid=np.linspace(0, 200, 201))
     # the same specifications without integral action are feasible
-    r = design.qparam_design(G, weight=control.tf([1.5], [1.0]), freq_grid=np.logspace(-12, 0, 25),
+    r = design.qparam_design(G, weight=W, freq_grid=np.logspace(-12, 0, 25), integral_action=False,
                              basis={"nb": 6, "w_min": 1e-2, "w_max": 1.0}, time_grid=np.linspace(0, 200, 201))
-    assert r.rs_index <= 1.0
+    assert r.rs_index <= 1.0 and r.status == "optimal"
 
 
 @pytest.mark.parametrize("kwargs, exc, match", [
@@ -584,7 +608,7 @@ def test_qparam_clarabel_failure_rescued_without_chordal_decomposition_and_never
 
     monkeypatch.setattr(qp, "_solve", flaky)
     k0 = design.qparam_design(G, weight=W, preset=g)
-    assert k0.status.startswith("optimal") and k0.stable and k0.rs_index < 1
+    assert k0.status == "optimal" and k0.stable and k0.rs_index < 1
     assert k0.solver_notes and "chordal" in k0.solver_notes[0]          # reported, not silent
     # after the first rescue the undecomposed formulation is tried first
     assert calls[:3] == [{}, {}, {"chordal_decomposition_enable": False}]
@@ -608,3 +632,110 @@ def test_results_are_accepted_as_plants_and_their_dead_times_never_dropped():
     assert np.any(np.asarray(delayed.io_delay) > 0)
     with pytest.raises(ValueError, match="dead times"):
         design.qparam_design(delayed, weight=W)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# guarantees that hold: the continuous-time peak, the horizon of the slowest mode, DC, solver status, one spec
+
+def test_located_peak_matches_the_closed_form_overshoot():
+    # a lightly damped second-order step: peak 1 + exp(-zeta pi / sqrt(1 - zeta^2)) at t = pi / w_d; a grid of
+    # 1 s steps misses it, the located maximum does not
+    wn, zeta = 1.3, 0.15
+    A = np.array([[0.0, 1.0], [-wn ** 2, -2 * zeta * wn]])
+    B = np.array([[0.0], [wn ** 2]])
+    C = np.array([[1.0, 0.0]])
+    D = np.zeros((1, 1))
+    t = np.arange(0.0, 60.0, 1.0)
+    X = dl.step_states(A, B, t.size, 1.0)
+    peak, t_pk, _ = dl.located_peak(A, B, C, D, t, X)
+    wd = wn * np.sqrt(1 - zeta ** 2)
+    assert peak == pytest.approx(1 + np.exp(-zeta * np.pi / np.sqrt(1 - zeta ** 2)), rel=1e-10)
+    assert t_pk == pytest.approx(np.pi / wd, rel=1e-8)
+    samples = float(np.max(np.abs(np.einsum("ij,njk->nik", C, X))))
+    assert samples < peak - 1e-3                         # the samples alone under-report it
+    assert dl.peak_remainder_bound(A, B, C, X, 1.0) + samples >= peak
+
+
+def test_check_follows_the_slowest_mode_and_evaluates_dc_in_closed_form():
+    # G = 1/(10 s + 1) with a P controller k: one closed-loop pole at -(1 + k)/10, T(0) = k/(1 + k), and
+    # e(t) = 1/(1 + k) + k/(1 + k) exp(-(1 + k) t / 10) (no integral action: the error settles at 1/(1 + k))
+    k = 3.0
+    G, K = control.tf([1.0], [10.0, 1.0]), control.tf([k], [1.0])
+    W = control.tf([0.5, 0.1], [0.1, 1.0])          # |l(0)| = 0.1
+    r = design.check(G, K, W, time_grid=np.linspace(0, 2, 21), omega=np.logspace(-1, 1, 50))
+    sigma = (1 + k) / 10
+    assert r.max_real_pole == pytest.approx(-sigma, rel=1e-12)
+    assert r.t_horizon == pytest.approx(np.log(1e3) / sigma, rel=1e-9)
+    assert r.e_horizon == pytest.approx(1 / (1 + k) + k / (1 + k) * 1e-3, rel=1e-6)
+    assert r.sigma_T_dc == pytest.approx(k / (1 + k), rel=1e-12)
+    assert r.sigma_S_dc == pytest.approx(1 / (1 + k), rel=1e-12)
+    assert r.rs_dc == pytest.approx(0.1 * k / (1 + k), rel=1e-9)
+    assert r.omega[0] <= sigma / 100                     # grid extended below the slowest pole
+    y, u = r.step_at([0.0, 5.0])
+    assert y[1, 0, 0] == pytest.approx(k / (1 + k) * (1 - np.exp(-sigma * 5.0)), rel=1e-12)
+    assert u[0, 0, 0] == pytest.approx(k) and r.u_peak == pytest.approx(k)     # u(0+) = k is the peak
+
+
+def test_an_inaccurate_solve_is_retried_and_never_accepted(monkeypatch):
+    from design._qparam import _solve
+
+    class Fake:
+        def __init__(self, statuses):
+            self.statuses, self.calls = list(statuses), []
+
+        def solve(self, solver=None, **opts):
+            self.calls.append(opts)
+            self.status = self.statuses.pop(0)
+
+    p = Fake(["optimal_inaccurate", "optimal"])
+    assert _solve(p, "CLARABEL", {}) == "optimal" and len(p.calls) == 2
+    assert p.calls[1]["iterative_refinement_reltol"] == 1e-15
+    p = Fake(["optimal_inaccurate"] * 3)
+    assert _solve(p, "CLARABEL", {}) == "optimal_inaccurate" and len(p.calls) == 3
+    # a design whose every solve ends inaccurate is a failure that names the status
+    import design._qparam as dq
+    monkeypatch.setattr(dq, "_solve", lambda problem, solver, opts: "optimal_inaccurate")
+    with pytest.raises(SolverError, match="optimal_inaccurate"):
+        design.qparam_design(_siso_plant(), basis={"nb": 5, "w_min": 1e-2, "w_max": 1.0},
+                             time_grid=np.linspace(0, 100, 101))
+
+
+def test_small_design_has_integral_action_a_decay_rate_and_a_continuous_input_bound():
+    G = _siso_plant()
+    spec = design.LoopSpec(u_max=2.5, decay_rate=5e-3)
+    k0 = design.qparam_design(G, basis={"nb": 6, "w_min": 1e-3, "w_max": 1.0}, time_grid=np.linspace(0, 200, 201),
+                              spec=spec)
+    assert k0.status == "optimal" and k0.integral_action and k0.decay_rate == 5e-3
+    assert np.all(k0.x[..., 0] == 0)                           # 1/(s + eps) is slower than the decay rate
+    assert k0.x[..., 2].ravel()[0] == 0                        # so is w_1 = 1e-3 rad/s
+    assert k0.Q.nstates == 3                                   # neither state is realised (5 - 2)
+    assert k0.max_real_pole <= -5e-3 * (1 - 1e-9) and k0.check.sigma_S_dc < 1e-9
+    assert k0.check.e_horizon <= 1e-3 and k0.u_peak_continuous <= 2.5 + 1e-6
+    # the input of the realised K0 simulated finely (0.01 s) never exceeds what the design reports
+    c = design.check(G, k0.controller, time_grid=np.linspace(0, 200, 20001))
+    assert c.u_peak_grid <= k0.u_peak_continuous + 1e-7
+    # the spec is stated once: reduce_pi and check take it from the design
+    pi = design.reduce_pi(G, k0)
+    assert pi.u_max == 2.5 and pi.grids.min_decay == 5e-3
+    assert pi.method in ("reduced", "tuned") and pi.as_dict()["method"] == pi.method
+    # keyword arguments still override it
+    assert design.reduce_pi(G, k0, u_max=3.0).u_max == 3.0
+
+
+def test_loopspec_validates_and_integral_action_needs_a_gain_of_full_row_rank():
+    with pytest.raises(ValueError, match="margin must be < 1"):
+        design.LoopSpec(margin=1.0)
+    with pytest.raises(ValueError, match="settle_tol must be < 1"):
+        design.LoopSpec(settle_tol=2.0)
+    with pytest.raises(TypeError, match="spec must be None or a design.LoopSpec"):
+        design.check(_siso_plant(), control.tf([1.0], [1.0, 0.0]), spec={"u_max": 2})
+    G = control.tf([[[1.0], [1.0]], [[1.0], [1.0]]], [[[10.0, 1.0], [10.0, 1.0]], [[10.0, 1.0], [10.0, 1.0]]])
+    with pytest.raises(ValueError, match="integral_action=True needs a plant gain G\\(0\\) of full row rank"):
+        design.qparam_design(G, basis={"nb": 4})
+
+
+def test_nyquist_count_treats_a_numerical_integrator_as_one():
+    # K0 of a design with integral action realises its integrators as poles of about +-1e-14
+    G = dl.to_statespace(control.tf([1.0], [10.0, 1.0]))
+    K = control.ss([[1e-14]], [[1.0]], [[0.05]], [[0.5]])
+    assert design.nyquist_count(G, K) == 0

@@ -47,7 +47,8 @@ def test_cli_qparam_then_pi(files, capsys):
     rc = main(["design", "pi", str(d / "plant.json"), "--k0", str(k0), "--weight", str(d / "w.json"),
                "--u-max", "3", "--reference", "none", "--t-final", "300", "--n-t", "301", "-o", str(pi)])
     assert rc == 0
-    assert "PI reduction" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "PI reduced from K0" in out or "PI tuned in closed loop" in out
     Kpi = sysid.load_model(pi)
     assert Kpi.ninputs == 1 and Kpi.noutputs == 1
     c = design.check(plant, Kpi, sysid.delay_weight(5.0, 3), time_grid=np.linspace(0, 300, 3001))
@@ -98,7 +99,7 @@ def test_cli_siso_qparam_then_pi_with_the_plants_defaults(heat, capsys):
     assert main(["design", "pi", str(d / "heat.json"), "--k0", str(k0), "--delay-weight", "1", "-o", str(pi),
                  "--plot", str(d / "pi.png")]) == 0
     out = capsys.readouterr().out
-    assert "PI reduction" in out and "eq22" not in out                 # no column reference on a SISO plant
+    assert ("PI reduced from K0" in out or "PI tuned in closed loop" in out) and "eq22" not in out  # no column ref.
     Kpi = sysid.load_model(pi)
     assert (Kpi.ninputs, Kpi.noutputs) == (1, 1)
     W = sysid.delay_weight(1.0, 3)
@@ -168,7 +169,9 @@ def test_cli_paper_preset_and_help(files, capsys):
                  "--nb", "6", "-o", str(k0)]) == 0
     capsys.readouterr()
     g = json.loads(k0.read_text())["meta"]["design"]["grids"]
-    assert g["source"] == "paper" and g["omega"] == [1e-4, 0.1, 50] and g["dense"] == [1e-6, 10.0, 2000]
+    # the dense grid used reaches a hundred times below K0's slowest closed-loop pole (1e-6 rad/s)
+    assert g["source"] == "paper" and g["omega"] == [1e-4, 0.1, 50] and g["dense"][1] == 10.0
+    assert g["dense"][0] <= 1e-8 * (1 + 1e-6) and g["dense"][2] >= 2000
     assert g["t_final"] == 300 and g["n_t"] == 301 and g["basis"]["w_min"] == 1e-6
     with pytest.raises(SystemExit):
         main(["design", "qparam", "--help"])

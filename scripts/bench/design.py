@@ -8,9 +8,11 @@ its closed-loop check) and, separately, ``design.reduce_pi`` (fit, Enns analysis
 checks).  Medians of ``--repeat`` runs with one BLAS thread; the ratio of the design time to a baseline run in the
 same process (an unconstrained least-squares ISE fit on the same maps, i.e. the cost of the maps alone).
 
-Printed and written to JSON (default ``out/bench/design.json``): the figures of K0 (order, stability, peak |u| on
-the design and 10x finer grids, rs_index on 2000 points over [1e-6, 10] rad/s, ISE), of the reduced PI and of the
-paper's printed PI (eq. 22) evaluated the same way, and the targets with pass/fail.
+Printed and written to JSON (default ``out/bench/design.json``): the figures of K0 (order, stability, integral
+action, the largest real part of the closed-loop poles against the decay rate 1e-6 rad/s, the set-point error at
+1e6 s and at the horizon of the slowest mode, the continuous-time peak |u|, rs_index on w = 0 and a grid reaching a
+hundred times below the slowest closed-loop pole, ISE against 5 % above 671.3), of the PI (with its method,
+"reduced" or "tuned") and of the paper's printed PI (eq. 22) evaluated the same way, and the targets with pass/fail.
 
     python scripts/bench/design.py [--repeat 3] [--json PATH] [--method sdp|cuts]
 """
@@ -41,12 +43,18 @@ TARGET_DESIGN_SECONDS = 30.0
 
 def run_design(method):
     return design.qparam_design(sysid.paper.plant(), weight=sysid.delay_weight(sysid.paper.DELAY_MAX, 3),
-                                scaling=sysid.paper.scaling(), method=method)
+                                scaling=sysid.paper.scaling(), method=method, preset="paper")
 
 
 def run_baseline():
     # same plant, same grids, no constraints at all (u_max huge, no weight): the maps + one QP
-    return design.qparam_design(sysid.paper.plant(), scaling=sysid.paper.scaling(), u_max=1e9)
+    return design.qparam_design(sysid.paper.plant(), scaling=sysid.paper.scaling(), u_max=1e9, preset="paper")
+
+
+def _error_at(check, t):
+    """``max |e_ik(t)|`` of a closed-loop check at one time [s], exactly (:meth:`design.CheckResult.step_at`)."""
+    y, _ = check.step_at([t])
+    return float(np.max(np.abs(np.eye(y.shape[1]) - y[0])))
 
 
 def main(argv=None):
@@ -72,19 +80,27 @@ def main(argv=None):
         t_other.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
         pi = design.reduce_pi(sysid.paper.plant(), k0, weight=sysid.delay_weight(sysid.paper.DELAY_MAX, 3),
-                              reference=sysid.paper.pi_controller())
+                              reference=sysid.paper.pi_controller(), preset="paper")
         t_pi.append(time.perf_counter() - t0)
 
     med_d, med_pi, med_b, med_o = (statistics.median(v) for v in (t_design, t_pi, t_base, t_other))
     ck, cp_, cr = pi.check_K0, pi.check, pi.reference_check
+    e_1e6 = {name: _error_at(c, 1e6) for name, c in (("K0", ck), ("PI", cp_))}
     targets = {
         "K0 stabilises the plant": bool(k0.stable),
-        "K0 u_peak <= 2 on the 10x finer grid": bool(k0.u_peak_fine <= 2 * (1 + 1e-6)),
-        "K0 rs_index < 1 (2000 points, [1e-6, 10] rad/s)": bool(k0.rs_index < 1),
+        "K0 status == optimal": k0.status == "optimal",
+        "K0 integral action": bool(k0.integral_action),
+        "K0 every closed-loop pole <= -1e-6 rad/s": bool(ck.max_real_pole <= -1e-6 * (1 - 1e-9)),
+        "K0 |e| <= 1e-3 at t = 1e6 s": bool(e_1e6["K0"] <= 1e-3),
+        "K0 continuous peak |u| <= 2 + 1e-6": bool(ck.u_peak <= 2 + 1e-6),
+        "K0 rs_index < 1 on [0, inf)": bool(k0.rs_index < 1),
+        "K0 ISE <= 1.05 x 671.3": bool(ck.ise <= 1.05 * 671.3),
         "K0 order == 72": k0.order == 72,
         "whole design <= 30 s (median)": bool(med_d <= TARGET_DESIGN_SECONDS),
         "PI stabilises the plant": bool(cp_.stable),
-        "PI u_peak <= 2": bool(cp_.u_peak <= 2 * (1 + 1e-6)),
+        "PI every closed-loop pole <= -1e-6 rad/s": bool(cp_.max_real_pole <= -1e-6),
+        "PI |e| <= 1e-3 at t = 1e6 s": bool(e_1e6["PI"] <= 1e-3),
+        "PI continuous peak |u| <= 2 + 1e-6": bool(cp_.u_peak <= 2 + 1e-6),
         "PI rs_index < 1": bool(cp_.rs_index < 1),
         "PI ISE <= 1.5 x K0 ISE": bool(cp_.ise <= 1.5 * ck.ise),
     }
@@ -102,6 +118,7 @@ def main(argv=None):
         "K0_check": ck.as_dict(),
         "PI": pi.as_dict(),
         "paper_PI_eq22_check": cr.as_dict(),
+        "error_at_1e6_s": e_1e6, "PI_method": pi.method,
         "targets": targets,
         "all_targets_met": all(targets.values()),
     }
