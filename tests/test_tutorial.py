@@ -167,11 +167,11 @@ def test_uncertainty(tutorial):
     assert np.all(g[:3] > 1.0) and g[3] < 1.0                    # below 1 only at 3 alpha
     assert np.all(np.asarray(c_shape.gamma_lower) < np.asarray(c_shape.gamma_min))
     mag, W = ns["mag"], ns["W"]
-    for w, target in ((1e-4, 0.33), (1e-3, 0.52), (1e-2, 1.85)):
+    for w, target in ((1e-4, 0.235), (1e-3, 0.219), (1e-2, 1.2)):
         _close(float(mag(W, [w])[0]), target, rel=0.1, what=f"|W| at {w:g} rad/s")
     grid = np.logspace(-4, -1, 3000)
     cross = grid[np.argmax(mag(W, grid) > 1.0)]
-    _close(float(cross), 6.2e-3, rel=0.15, what="frequency where |W| = 1")
+    _close(float(cross), 5.5e-3, rel=0.15, what="frequency where |W| = 1")
     low = ns["l_m"][ns["w"] < 1.5e-3]
     assert np.all(low >= 0.14)
     import sysid
@@ -185,23 +185,23 @@ def test_design(tutorial):
     ns = tutorial[0]
     k0, pi, chk = ns["k0"], ns["pi"], ns["chk"]
     assert k0.stable
-    _close(k0.ise, 152.6, rel=0.03, what="ISE of K0")
-    _close(k0.u_peak, 0.43, abs_=0.02, what="peak input of K0")
-    assert k0.u_peak < 1.0                      # the actuator bound is not active
+    _close(k0.ise, 140.4, rel=0.03, what="ISE of K0")
+    _close(k0.u_peak, 1.0, abs_=1e-6, what="peak input of K0")       # the actuator bound is active
     _close(k0.rs_index, 0.98, abs_=0.005, what="robust-stability index of K0")
-    assert pi.stage == "refined" and not pi.enns_met
-    _close(float(pi.enns_index_min), 1.21, abs_=0.05, what="smallest Enns index of a PI")
-    _close(float(pi.kp[0, 0]), 0.092, rel=0.05, what="kp")
-    _close(float(pi.a[0, 0]), 0.015, rel=0.05, what="a = ki / kp")
+    assert k0.integral_action
+    assert pi.stage == "refined" and pi.method == "tuned" and pi.enns_met
+    _close(float(pi.enns_index_min), 0.151, abs_=0.02, what="smallest Enns index of a PI")
+    _close(float(pi.kp[0, 0]), 0.093, rel=0.05, what="kp")
+    _close(float(pi.a[0, 0]), 0.0135, rel=0.05, what="a = ki / kp")
     assert chk.stable and chk.n_unstable_nyquist == 0
     _close(chk.rs_index, 0.98, abs_=0.005, what="robust-stability index of the PI")
     assert chk.rs_index < 1.0
-    _close(chk.u_peak, 0.30, abs_=0.02, what="peak input of the PI")
-    _close(chk.ise, 162.8, rel=0.03, what="ISE of the PI")
-    _close(chk.ise / k0.check.ise, 1.07, abs_=0.03, what="ISE ratio PI / K0")
-    _close(chk.delay_tolerated, 170.0, rel=0.06, what="delay tolerated")
+    _close(chk.u_peak, 0.28, abs_=0.02, what="peak input of the PI")
+    _close(chk.ise, 165.9, rel=0.03, what="ISE of the PI")
+    _close(chk.ise / k0.check.ise, 1.18, abs_=0.03, what="ISE ratio PI / K0")
+    _close(chk.delay_tolerated, 192.0, rel=0.06, what="delay tolerated")
     slow = np.max(chk.poles.real)
-    _close(float(slow), -0.0033, rel=0.1, what="slowest closed-loop pole")
+    _close(float(slow), -0.00343, rel=0.1, what="slowest closed-loop pole")
     _close(ns["rs_by_hand"], chk.rs_index, abs_=2e-3, what="robust-stability index from the JSON file")
 
 
@@ -209,4 +209,4 @@ def test_pi_on_identified_model(tutorial):
     ns = tutorial[0]
     assert ns["pole_max_G"] < 1.0
     _close(ns["pole_max_G"], 0.994, abs_=0.002, what="largest closed-loop pole modulus with G")
-    _close(ns["u_peak_G"], 0.30, abs_=0.02, what="peak input with G")
+    _close(ns["u_peak_G"], 0.29, abs_=0.02, what="peak input with G")
