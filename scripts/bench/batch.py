@@ -8,7 +8,7 @@ at 60 s, two +-1 random binary inputs held 5 samples, 10 % white output noise), 
 (``order = 2``; ``--auto`` uses the automatic path instead).  In one process:
 
 * the serial API (read_csv, remove_means, estimate_obf per log, one after the other) -- the reference models;
-* fit_many on a LocalCluster with 1 worker, then with 2 workers (clusters started before the clock starts);
+* fit_many on its embedded local cluster with 1 worker, then with 2 workers (started before the clock starts);
 
 each ``--repeat`` times (median).  Printed and written to JSON (default ``out/bench/batch.json``): wall times, the
 speed-up of 2 workers over 1 (target >= 1.7 on a 2-core machine), the per-task overhead (wall time of the 1-worker
@@ -22,6 +22,7 @@ for _k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_k, "1")
 
 import argparse
+import contextlib
 import json
 import statistics
 import sys
@@ -34,7 +35,7 @@ import control
 import numpy as np
 
 import sysid
-from sysid.batch import fit_many, load_config, model_digest
+from sysid.batch import fit_many, load_config, model_digest, open_client
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _provenance import provenance  # noqa: E402
@@ -79,8 +80,6 @@ def batch(paths, config, client) -> tuple[float, object]:
 
 
 def main(argv=None):
-    import distributed
-
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--logs", type=int, default=32)
     ap.add_argument("--n", type=int, default=20000)
@@ -97,20 +96,18 @@ def main(argv=None):
               f"{'automatic path' if args.auto else 'order 2'}; {args.repeat} repetitions", flush=True)
         t_serial, t1, t2, overhead, same = [], [], [], [], True
         ref = None
-        clusters = {}
-        try:
-            for w in (1, 2):
-                cl = distributed.LocalCluster(n_workers=w, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                              dashboard_address="127.0.0.1:0")
-                clusters[w] = (cl, distributed.Client(cl, set_as_default=False))
-                fit_many(paths[:w], config, client=clusters[w][1])       # workers import the package: not timed
+        with contextlib.ExitStack() as stack:
+            # the embedded clusters fit_many starts by default (sysid.batch.open_client), started before the clock
+            clients = {w: stack.enter_context(open_client(None, workers=w)) for w in (1, 2)}
+            for w, c in clients.items():
+                fit_many(paths[:w], config, client=c)                   # workers import the package: not timed
             for k in range(args.repeat):
                 ts, digests = serial_api(paths, config)
                 t_serial.append(ts)
                 ref = ref or digests
                 same &= digests == ref
                 for w, times in ((1, t1), (2, t2)):
-                    tw, df = batch(paths, config, clusters[w][1])
+                    tw, df = batch(paths, config, clients[w])
                     times.append(tw)
                     ok = bool((df["status"] == "ok").all())
                     same &= ok and list(df["model_hash"]) == ref
@@ -118,10 +115,6 @@ def main(argv=None):
                         overhead.append((tw - float(df["t_total"].sum())) / len(paths))
                 print(f"  run {k + 1}: serial API {ts:.2f} s, 1 worker {t1[-1]:.2f} s, 2 workers {t2[-1]:.2f} s",
                       flush=True)
-        finally:
-            for cl, c in clusters.values():
-                c.close()
-                cl.close()
     med = {name: statistics.median(v) for name, v in (("serial_api", t_serial), ("workers_1", t1), ("workers_2", t2))}
     speedup = med["workers_1"] / med["workers_2"]
     result = {"logs": args.logs, "n": args.n, "repeat": args.repeat, "path": "auto" if args.auto else "order 2",

@@ -35,6 +35,20 @@ def _has_bokeh() -> bool:
     return True
 
 
+def _worker_environment() -> dict:
+    """Dask settings of the embedded cluster's worker processes.
+
+    Dask starts its workers with ``MALLOC_TRIM_THRESHOLD_=65536``, so glibc returns freed memory to the system
+    almost at once.  The estimators allocate and free many short-lived arrays; with that setting a worker ran the
+    same fits about 1.5 times slower than this process (measured with ``scripts/bench/batch.py``'s recipe, one
+    worker).  The embedded cluster therefore keeps glibc's default, unless the variable is set in the environment
+    (then the user's value is used).
+    """
+    if "MALLOC_TRIM_THRESHOLD_" in os.environ:
+        return {}
+    return {"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
+
+
 def _check_workers(workers) -> int:
     if workers is None:
         return max(1, os.cpu_count() or 1)
@@ -55,6 +69,7 @@ def open_client(client=None, *, workers=None, timeout: float = 10.0, host: str =
             raise ValueError(f"workers={workers!r} cannot be used with client='serial' (one process)")
         yield None
         return
+    import dask
     import distributed
 
     if isinstance(client, distributed.Client):
@@ -85,8 +100,9 @@ def open_client(client=None, *, workers=None, timeout: float = 10.0, host: str =
     n = _check_workers(workers)
     dashboard = _has_bokeh()
     # a free port on *host* for the scheduler's HTTP server (and its dashboard, which needs bokeh)
-    cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host=host,
-                                       dashboard_address=f"{host}:0", silence_logs=logging.ERROR)
+    with dask.config.set(_worker_environment()):
+        cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host=host,
+                                           dashboard_address=f"{host}:0", silence_logs=logging.ERROR)
     try:
         c = distributed.Client(cluster, set_as_default=False)
         try:
