@@ -270,7 +270,7 @@ def uncertainty_weight(model, data, *, delay_max: float | None = None, method: s
     """
     from ._delay import delay_bound
     from ._invalidation import estimate_noise_bound, frequency_bounds, invalidate
-    from ._weights import combine_uncertainty, fill_uninformed
+    from ._weights import check_band, combine_uncertainty, fill_uninformed
 
     check_choice("method", method, _METHODS)
     check_choice("rule", rule, ("product", "sum"))
@@ -315,7 +315,7 @@ def uncertainty_weight(model, data, *, delay_max: float | None = None, method: s
             notes.append(f"{n_nan} frequencies outside the record's band hold the nearest bound")
     band = None
     if fb is not None:
-        band = informed_band(inv_data, fb) if informed is None else _band_arg(informed)
+        band = informed_band(inv_data, fb) if informed is None else check_band(informed)
     if method == "shaped":
         env = _grow(w, _envelope(w, fb.bound), band, uninformed)
         sh, _, _ = _cover(w, env, order)
@@ -349,16 +349,6 @@ def uncertainty_weight(model, data, *, delay_max: float | None = None, method: s
                              noise_bound_source=source, invalidation=inv, bounds=fb, shape=shape, fit=fit,
                              n_samples=inv_data.n_samples, delay_max=delay_max, informed_band=band,
                              uninformed=uninformed, notes=notes)
-
-
-def _band_arg(informed):
-    try:
-        lo, hi = (float(x) for x in informed)
-    except (TypeError, ValueError):
-        raise TypeError(f"informed must be a pair (omega_lo, omega_hi) in rad/s, got {informed!r}") from None
-    if not 0 < lo < hi:
-        raise ValueError(f"informed must satisfy 0 < omega_lo < omega_hi, got ({lo!r}, {hi!r})")
-    return lo, hi
 
 
 def _grow(omega, l_m, band, uninformed):

@@ -16,7 +16,7 @@ import numpy as np
 __all__ = [
     "check_positive", "check_nonnegative", "check_finite_array", "check_int", "check_choice", "check_bool",
     "as_float_matrix", "atomic_write", "atomic_path", "check_output_target", "temp_name", "remove_stale_temporaries",
-    "describe",
+    "describe", "parse_order_range",
 ]
 
 
@@ -26,6 +26,21 @@ def describe(value) -> str:
         return f"array of shape {value.shape} and dtype {value.dtype}"
     text = repr(value)
     return text if len(text) <= 80 else text[:77] + "..."
+
+
+def parse_order_range(text: str, what: str) -> list[int]:
+    """``"1-10"`` -> ``[1, ..., 10]``, ``"1,2,4"`` -> ``[1, 2, 4]``; the error names *what* (an option or key)."""
+    try:
+        if "-" in text and "," not in text:
+            a, b = (int(v) for v in text.split("-"))
+            out = list(range(a, b + 1))
+        else:
+            out = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise ValueError(f"{what} must be a range 'A-B' or a list 'n1,n2,...', got {text!r}") from None
+    if not out:
+        raise ValueError(f"{what} gives an empty order range: {text!r}")
+    return out
 
 
 def check_positive(name: str, value, *, allow_inf: bool = False) -> float:

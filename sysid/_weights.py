@@ -125,14 +125,20 @@ def fill_uninformed(omega, bound, *, informed=None, growth: float = 0.0, ceiling
     return flat.reshape(b.shape)
 
 
-def _grow_outside(w, flat, informed, growth, ceiling):
-    """Raise the columns of *flat* ``(n, k)`` outside the band *informed* by a power law from its edges."""
+def check_band(informed) -> tuple[float, float]:
+    """*informed* as a frequency band ``(omega_lo, omega_hi)`` [rad/s] with ``0 < omega_lo < omega_hi``."""
     try:
         lo, hi = (float(x) for x in informed)
     except (TypeError, ValueError):
         raise TypeError(f"informed must be a pair (omega_lo, omega_hi) in rad/s, got {describe(informed)}") from None
     if not 0 < lo < hi:
         raise ValueError(f"informed must satisfy 0 < omega_lo < omega_hi, got ({lo!r}, {hi!r})")
+    return lo, hi
+
+
+def _grow_outside(w, flat, informed, growth, ceiling):
+    """Raise the columns of *flat* ``(n, k)`` outside the band *informed* by a power law from its edges."""
+    lo, hi = check_band(informed)
     if not (math.isfinite(growth) and growth >= 0):
         raise ValueError(f"growth must be a finite number >= 0, got {growth!r}")
     cap = math.inf if ceiling is None else float(ceiling)

@@ -19,6 +19,7 @@ import math
 from pathlib import Path
 
 from .._errors import DataError
+from .._util import parse_order_range
 
 __all__ = ["load_config", "check_config", "config_digest", "CONFIG_KEYS", "PREPROCESSING_KEYS",
            "UNCERTAINTY_KEYS"]
@@ -135,15 +136,10 @@ def _choice(key: str, value, choices) -> str:
 def _orders(value) -> list[int]:
     key = "orders"
     if isinstance(value, str):
-        text = value.strip()
         try:
-            if "-" in text and "," not in text:
-                a, b = (int(v) for v in text.split("-"))
-                out = list(range(a, b + 1))
-            else:
-                out = [int(v) for v in text.split(",") if v.strip()]
-        except ValueError:
-            raise ConfigError(f"config key 'orders' must be 'A-B', 'n1,n2,...' or a list of integers, got {value!r}") from None
+            out = parse_order_range(value.strip(), f"config key {key!r}")
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
     elif isinstance(value, (list, tuple)) and all(isinstance(v, int) and not isinstance(v, bool) for v in value):
         out = list(value)
     else:

@@ -522,17 +522,9 @@ def parse_delays(text: str | None, *, allow_auto: bool = False):
 
 def parse_orders(text: str) -> list[int]:
     """``--orders 1-10`` or ``--orders 1,2,4`` -> a list of orders."""
-    try:
-        if "-" in text and "," not in text:
-            a, b = (int(v) for v in text.split("-"))
-            out = list(range(a, b + 1))
-        else:
-            out = [int(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise ValueError(f"--orders must be a range 'A-B' or a list 'n1,n2,...', got {text!r}") from None
-    if not out:
-        raise ValueError(f"--orders gives an empty order range: {text!r}")
-    return out
+    from .._util import parse_order_range
+
+    return parse_order_range(text, "--orders")
 
 
 def parse_feedthrough(text: str):
