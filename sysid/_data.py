@@ -74,7 +74,14 @@ def _units(arg: str, units, n: int) -> tuple[str, ...]:
 
 def _frozen(name: str, value, n_rows: int | None = None) -> np.ndarray:
     try:
-        arr = np.array(value, dtype=float, copy=True)
+        arr = np.asarray(value)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name} must be numeric, got {describe(value)}") from None
+    if np.iscomplexobj(arr):
+        raise TypeError(f"{name} must be real, got complex values ({describe(arr)}); pass the real part, the "
+                        f"magnitude or the two parts as separate channels")
+    try:
+        arr = np.asarray(arr, dtype=float)  # no copy yet: the caller's array is only read
     except (TypeError, ValueError):
         raise TypeError(f"{name} must be numeric, got {describe(value)}") from None
     if arr.ndim == 1:
@@ -90,8 +97,9 @@ def _frozen(name: str, value, n_rows: int | None = None) -> np.ndarray:
         r, c = np.argwhere(bad)[0]
         raise DataError(f"{name} must be finite, got {arr[r, c]!r} at sample {r}, channel {c} "
                         f"({int(bad.sum())} non-finite values); choose a nan_policy when reading the log")
-    # backed by an immutable bytes object, so no view of it can ever be made writeable again
-    return np.frombuffer(np.ascontiguousarray(arr).tobytes(), dtype=float).reshape(arr.shape)
+    del bad
+    # one copy, into an immutable bytes object, so no view of it can ever be made writeable again
+    return np.frombuffer(arr.tobytes(order="C"), dtype=float).reshape(arr.shape)
 
 
 class IOData:
@@ -334,6 +342,10 @@ class IOData:
             t0 = float(t[0]) if start_time is None else 0.0
 
         def block(cols):
+            cplx = [c for c in cols if pd.api.types.is_complex_dtype(df[c])]
+            if cplx:
+                raise TypeError(f"columns {cplx!r} must be real, got complex values; pass the real part, the "
+                                f"magnitude or the two parts as separate columns")
             vals = df[cols].apply(pd.to_numeric, errors="coerce").to_numpy(dtype=float)
             return vals
 
