@@ -189,6 +189,34 @@ def _lagged(x: np.ndarray, lags: range) -> np.ndarray:
     return np.column_stack([np.concatenate([np.zeros(k), x[: n - k]]) for k in lags])
 
 
+_BLOCK_ROWS = 1 << 15
+
+
+def _lag_rows(x: np.ndarray, lags, a: int, b: int) -> np.ndarray:
+    """Rows ``a..b-1`` of the lagged matrix ``[x(t - k) for k in lags]`` (zero before the start); ``a >= max lag``."""
+    return np.column_stack([x[a - k:b - k] for k in lags])
+
+
+def _arx_triangle(segs, i: int, y_mean: float, u_mean: np.ndarray, na: int, n_lags: int):
+    """The triangular factor of ``[X t]`` for output *i*'s MISO ARX regression over every segment, accumulated by
+    blocks of rows (memory of one block, whatever the record's length); its last column holds ``Q^T t`` and, in
+    its last entry, the residual norm.  None when no segment is long enough."""
+    R = None
+    start = max(na, n_lags - 1)
+    for d in segs:
+        y = d.y[:, i] - y_mean
+        u = d.u - u_mean
+        if len(y) <= start + 1:
+            continue
+        for a in range(start, len(y), _BLOCK_ROWS):
+            b = min(a + _BLOCK_ROWS, len(y))
+            cols = [_lag_rows(y, range(1, na + 1), a, b)] if na else []
+            cols += [_lag_rows(u[:, jj], range(0, n_lags), a, b) for jj in range(u.shape[1])]
+            block = np.hstack(cols + [y[a:b, None]])
+            R = scipy.linalg.qr(block if R is None else np.vstack([R, block]), mode="r")[0][:block.shape[1]]
+    return R
+
+
 def estimate_delays(data: IOData, *, max_delay: int | None = None, n_lags: int | None = None, method: str = "arx",
                     level: float = 0.99, na: int = 4) -> DelayEstimate:
     """Estimate the dead time of every input–output channel.
@@ -243,25 +271,14 @@ def estimate_delays(data: IOData, *, max_delay: int | None = None, n_lags: int |
         if n_tot - n_lags < 2 * p:
             raise DataError(f"estimate_delays needs more samples: {n_tot} for {p} ARX parameters per output")
         for i in range(ny):
-            rows, rhs = [], []
-            for d in segs:
-                y = d.y[:, i] - data.y[:, i].mean()
-                u = d.u - data.u.mean(axis=0)
-                start = max(na, n_lags - 1)
-                if len(y) <= start + 1:
-                    continue
-                cols = [_lagged(y, range(1, na + 1))] if na else []
-                cols += [_lagged(u[:, jj], range(0, n_lags)) for jj in range(nu)]
-                X = np.hstack(cols)[start:]
-                rows.append(X)
-                rhs.append(y[start:])
-            X = np.vstack(rows)
-            t = np.concatenate(rhs)
-            Q, R = np.linalg.qr(X)
-            theta = scipy.linalg.solve_triangular(R, Q.T @ t)
-            res = t - X @ theta
-            sigma2 = res @ res / max(1, len(t) - X.shape[1])
-            Rinv = scipy.linalg.solve_triangular(R, np.eye(R.shape[0]))
+            R_aug = _arx_triangle(segs, i, data.y[:, i].mean(), data.u.mean(axis=0), na, n_lags)
+            if R_aug is None or R_aug.shape[0] < p + 1:
+                raise DataError(f"estimate_delays needs more samples per segment for {p} ARX parameters per output")
+            R, qt = R_aug[:p, :p], R_aug[:p, p]
+            n_rows = sum(max(0, d.n_samples - max(na, n_lags - 1)) for d in segs if d.n_samples > max(na, n_lags - 1) + 1)
+            theta = scipy.linalg.solve_triangular(R, qt)
+            sigma2 = float(R_aug[p, p]) ** 2 / max(1, n_rows - p)
+            Rinv = scipy.linalg.solve_triangular(R, np.eye(p))
             se = np.sqrt(sigma2 * np.sum(Rinv ** 2, axis=1))
             b = theta[na:].reshape(nu, n_lags).T
             sb = se[na:].reshape(nu, n_lags).T
