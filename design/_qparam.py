@@ -481,15 +481,20 @@ class QParamResult:
 
     @property
     def solver_notes(self) -> list:
-        """Numerical trouble of the solver that a later formulation recovered from (never silent)."""
+        """Numerical trouble of the solver that a later formulation or a larger ridge recovered from (never
+        silent)."""
+        notes = [f"every formulation failed numerically with ridge {h['ridge_raised_from']:g} (status "
+                 f"{h['status']!r}); the design was solved again with the ridge raised to {h['ridge']:g} "
+                 f"(docs/method.md §12.4)" for h in self.history if "ridge_raised_from" in h]
         failed = [h for h in self.history if "formulation" in h]
         if not failed:
-            return []
+            return notes
         forms = sorted({h["formulation"] for h in failed})
         n_failed = len({h["solve"] for h in failed})
-        return [f"{n_failed} of {self.n_solves} solves failed numerically with {self.solver} in the "
-                f"{' / '.join(forms)} formulation(s) and were re-solved with another formulation (second-order-"
-                f"cone objective, or without chordal decomposition); history has the solver statuses"]
+        return notes + [f"{n_failed} of {self.n_solves} solves failed numerically with {self.solver} in the "
+                        f"{' / '.join(forms)} formulation(s) and were re-solved with another formulation "
+                        f"(second-order-cone objective, or without chordal decomposition); history has the solver "
+                        f"statuses"]
 
     def to_dataframe(self) -> pd.DataFrame:
         """Design-grid step responses, one row per sample."""
@@ -999,10 +1004,10 @@ class _Solve:
         if st != "optimal" or z.value is None:
             forms_tried = "quadratic form, second-order cone" + (", without chordal decomposition"
                                                                   if S.ny > 1 else "")
-            raise SolverError(f"qparam_design: solver {S.solver} returned status {st!r} in every formulation "
+            raise _NumericalFailure(f"qparam_design: solver {S.solver} returned status {st!r} in every formulation "
                               f"({forms_tried}; an inaccurate end was solved again with tighter KKT refinement "
                               f"and without equilibration); pass another solver= (installed: "
-                              f"{', '.join(cp.installed_solvers())}) or solver_options=")
+                              f"{', '.join(cp.installed_solvers())}) or solver_options=", status=st)
         zv = np.asarray(z.value, dtype=float).copy()
         for jk in range(S.nu * S.ny):
             zv[jk * S.bas.nb + B.slow_idx] = 0.0       # unused basis functions: exactly zero, not 1e-12
@@ -1192,6 +1197,18 @@ def _check_stage(S: _Inputs, B: _Basis, sol: _Solve, zv, Ks_min) -> dict:
                 check=chk, dense=dense, rs_index=rs, omega_rs=wrs, rs_index_design=rs_des)
 
 
+#: the relative ridge of a second attempt when every formulation of a solve failed numerically (docs/method.md §12.4)
+RIDGE_RESCUE = 1e-3
+
+
+class _NumericalFailure(SolverError):
+    """Every formulation of a solve ended without an optimal status (numerical trouble, not infeasibility)."""
+
+    def __init__(self, message, status=None):
+        super().__init__(message)
+        self.status = status
+
+
 def _qparam_design(plant, *, settle_from=0.0, **kw) -> QParamResult:
     """One design with the settled-error constraint from *settle_from* [s] (see :func:`qparam_design`): the
     stages inputs, basis, constraints, solve, realise and check."""
@@ -1315,13 +1332,27 @@ def qparam_design(plant, *, weight=None, basis=None, time_grid=None, freq_grid=N
               max_rounds=max_rounds, max_cut_iterations=max_cut_iterations, solver_options=solver_options,
               preset=preset, decay_rate=decay_rate, spec=spec)
     settle_from = 0.0
-    for _ in range(SETTLE_DOUBLINGS + 1):
+    rescued = None
+    for _ in range(SETTLE_DOUBLINGS + 2):
         try:
-            return _qparam_design(plant, settle_from=settle_from, **kw)
+            res = _qparam_design(plant, settle_from=settle_from, **kw)
         except _SettleInfeasible as exc:
             # the plant cannot settle to settle_tol by then under the other specifications: require it later
             settle_from = 2.0 * exc.t_on
             last = exc
+            continue
+        except _NumericalFailure as exc:
+            if rescued is not None:
+                raise SolverError(f"{exc}; also with the ridge raised to {RIDGE_RESCUE:g}") from None
+            if not kw["ridge"] < RIDGE_RESCUE:
+                raise
+            # every formulation failed numerically: the directions the ISE does not see are regularised more
+            rescued = {"ridge_raised_from": float(kw["ridge"]), "ridge": RIDGE_RESCUE, "status": exc.status}
+            kw = dict(kw, ridge=RIDGE_RESCUE)
+            continue
+        if rescued is not None:
+            res = dataclasses.replace(res, history=[rescued] + list(res.history))
+        return res
     raise SolverError(f"qparam_design: the specifications are infeasible with the settled-error requirement even "
                       f"from t = {last.t_on:.3g} s on ({last}); raise spec settle_tol or pass integral_action=False")
 
