@@ -16,7 +16,7 @@ import numpy as np
 __all__ = [
     "check_positive", "check_nonnegative", "check_finite_array", "check_int", "check_choice", "check_bool",
     "as_float_matrix", "atomic_write", "atomic_path", "check_output_target", "temp_name", "remove_stale_temporaries",
-    "describe", "parse_order_range",
+    "describe", "parse_order_range", "keep_mode",
 ]
 
 
@@ -177,6 +177,19 @@ def check_output_target(path, *, force: bool) -> None:
             raise FileExistsError(f"output {str(path)!r} exists; pass force=True (CLI: --force) to overwrite it")
 
 
+def keep_mode(tmp, path) -> bool:
+    """Give *tmp* the mode of the regular file *path* it is about to replace (``--force`` keeps a file's mode);
+    returns whether *path* is such a file."""
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        return False
+    if not stat.S_ISREG(mode):
+        return False
+    os.chmod(tmp, stat.S_IMODE(mode))
+    return True
+
+
 @contextlib.contextmanager
 def atomic_path(path, *, force: bool = True, suffix: str | None = None) -> Iterator[Path]:
     """Yield a temporary path beside *path*; on success rename it onto *path*, on error remove it.
@@ -203,12 +216,7 @@ def atomic_path(path, *, force: bool = True, suffix: str | None = None) -> Itera
     os.close(fd)
     try:
         yield tmp_path
-        try:
-            mode = os.stat(path).st_mode
-        except FileNotFoundError:
-            mode = None
-        if mode is not None and stat.S_ISREG(mode):
-            os.chmod(tmp_path, stat.S_IMODE(mode))
+        keep_mode(tmp_path, path)
         os.replace(tmp_path, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):

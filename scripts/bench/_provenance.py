@@ -1,4 +1,6 @@
-"""What code a benchmark measured: the last commit that changed sysid/ and whether the tree differs from it."""
+"""What code a benchmark measured (the last commit that changed sysid/ and whether the tree differs from it), and
+writing a benchmark's figures."""
+import json
 import subprocess
 import time
 from pathlib import Path
@@ -19,3 +21,12 @@ def provenance() -> dict:
     return dict(commit=_git("log", "-1", "--format=%h", "--", "sysid"),
                 sysid_dirty=bool(_git("status", "--porcelain", "sysid")),
                 sysid_newest_mtime=time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime(max(mtimes))) if mtimes else "")
+
+
+def write_result(path, result: dict) -> Path:
+    """Write a benchmark's figures as JSON to *path* (its folder created) and say where."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(result, indent=1) + "\n")
+    print(f"written {path}")
+    return path

@@ -23,7 +23,6 @@ for _k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse
 import contextlib
-import json
 import statistics
 import sys
 import tempfile
@@ -38,7 +37,7 @@ import sysid
 from sysid.batch import fit_many, load_config, model_digest, open_client
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _provenance import provenance  # noqa: E402
+from _provenance import provenance, write_result  # noqa: E402
 
 TARGET_SPEEDUP = 1.7
 
@@ -129,10 +128,7 @@ def main(argv=None):
           f"{'met' if speedup >= TARGET_SPEEDUP else 'NOT met'}")
     print(f"per-task overhead (1 worker): {1e3 * result['overhead_per_task_s']:.1f} ms")
     print(f"models identical to the serial API, bit for bit: {same}")
-    out = Path(args.json)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=1))
-    print(f"wrote {out}")
+    write_result(args.json, result)
     return 0 if same else 1
 
 

@@ -41,14 +41,12 @@ for _k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse
 import functools
-import json
 import time
 import warnings
-from pathlib import Path
 
 import control
 import numpy as np
-from _provenance import provenance
+from _provenance import provenance, write_result
 
 import sysid
 from sysid.batch import monte_carlo
@@ -189,10 +187,7 @@ def main(argv=None) -> int:
     print(f"target: pointwise coverage {100 * TARGET[0]:.0f}-{100 * TARGET[1]:.0f} % with searched poles: "
           f"{'not measured' if not met else 'met' if out['target_met'] else 'NOT met'}")
     out["provenance"] = provenance()
-    path = Path(args.json)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(out, indent=1) + "\n")
-    print(f"written {path}")
+    write_result(args.json, out)
     return 0
 
 

@@ -19,16 +19,14 @@ for _k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_k, "1")
 
 import argparse
-import json
 import statistics
 import time
 import warnings
-from pathlib import Path
 
 import numpy as np
 
 import sysid
-from _provenance import provenance
+from _provenance import provenance, write_result
 
 TARGET_S = 10.0
 
@@ -59,10 +57,7 @@ def main(argv=None) -> int:
     out = {"record": "dryer", "n_samples": data.n_samples, "median_s": med, "times_s": times,
            "baseline_median_s": bmed, "ratio": med / bmed, "target_s": TARGET_S, "met": med <= TARGET_S,
            "gamma_min": res.gamma_min, "noise_bound": res.noise_bound, "provenance": provenance()}
-    path = Path(args.json)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(out, indent=1) + "\n")
-    print(f"written {path}")
+    write_result(args.json, out)
     return 0
 
 

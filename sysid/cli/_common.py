@@ -19,13 +19,13 @@ import csv
 import json
 import os
 import shutil
-import stat
 from pathlib import Path
 
 import numpy as np
 
 from .._errors import DataError
-from .._util import TEMP_MARKER, atomic_path, atomic_write, check_output_target, remove_stale_temporaries
+from .._util import (TEMP_MARKER, atomic_path, atomic_write, check_output_target, keep_mode,
+                     remove_stale_temporaries)
 
 __all__ = ["add_data_args", "load_data", "read_log", "add_output_args", "write_text_output", "write_json_output",
            "save_figure", "split_names", "refuse_existing", "check_inputs", "parse_delays", "parse_floats",
@@ -418,12 +418,7 @@ class OutputSet:
             for path, tmp in self._temps.items():
                 check_output_target(path, force=self.force)  # still absent, or (with --force) a regular file
                 backup = None
-                try:
-                    mode = os.stat(path).st_mode
-                except FileNotFoundError:
-                    mode = None
-                if mode is not None and stat.S_ISREG(mode):
-                    os.chmod(tmp, stat.S_IMODE(mode))
+                if keep_mode(tmp, path):
                     backup = self._reserve(Path(path), ".bak")
                     backups.append(backup)
                     try:
