@@ -96,20 +96,14 @@ def test_reduce_refuses_its_model_as_output(model, capsys):
 # 2. file modes
 
 def test_new_output_gets_the_umask_mode(log, tmp_path):
-    old = os.umask(0o027)
-    try:
-        out = tmp_path / "clean.csv"
-        assert main(["preprocess", str(log), *IO, "-o", str(out)]) == 0
-    finally:
-        os.umask(old)
-    assert stat.S_IMODE(out.stat().st_mode) == 0o640
-    old = os.umask(0o022)
-    try:
-        out2 = tmp_path / "clean2.csv"
-        assert main(["preprocess", str(log), *IO, "-o", str(out2)]) == 0
-    finally:
-        os.umask(old)
-    assert stat.S_IMODE(out2.stat().st_mode) == 0o644
+    for k, (umask, mode) in enumerate(((0o027, 0o640), (0o022, 0o644))):
+        old = os.umask(umask)
+        try:
+            out = tmp_path / f"clean{k}.csv"
+            assert main(["preprocess", str(log), *IO, "-o", str(out)]) == 0
+        finally:
+            os.umask(old)
+        assert stat.S_IMODE(out.stat().st_mode) == mode
 
 
 def test_force_keeps_the_mode_of_the_existing_file(log, tmp_path):

@@ -88,15 +88,14 @@ def _estimate(data: IOData, c: dict):
             fd = False if c["feedthrough"] == "auto" else c["feedthrough"]
             d = None if c["delays"] == "auto" else c["delays"]
             order = c["order"]
-            if c["structure"] == "subspace":
+            structure = "per_input" if c["structure"] == "auto" else c["structure"]
+            if structure == "subspace":
                 if isinstance(order, list):
                     raise ValueError("config key 'order': a subspace model takes one order (its number of states)")
                 res = estimate_subspace(data, order, feedthrough=fd, delays=d)
             else:
-                structure = "per_input" if c["structure"] == "auto" else c["structure"]
                 res = estimate_obf(data, n_poles=order, structure=structure, delays=d, feedthrough=fd,
                                    n_repeat=c["repeat"], regularization=c["regularization"])
-            structure = c["structure"] if c["structure"] != "auto" else "per_input"
             notes = list(getattr(res, "notes", []))
     for w in caught:
         text = str(w.message).strip().splitlines()[0] if str(w.message).strip() else type(w.message).__name__
@@ -119,10 +118,15 @@ def model_digest(model) -> str:
     return h.hexdigest()
 
 
-def _one_line(exc: BaseException) -> str:
+def one_line(exc: BaseException) -> str:
+    """``"Type: first line of the message"`` (the reason of an error row)."""
     text = str(exc).strip()
     first = text.splitlines()[0] if text else ""
     return f"{type(exc).__name__}: {first}" if first else type(exc).__name__
+
+
+def _source_text(source) -> str:
+    return str(source) if not isinstance(source, IOData) else f"<IOData {source.name or ''}>".replace(" >", ">")
 
 
 def _uncertainty(res, data, u: dict):
@@ -178,7 +182,7 @@ def fit_task(source, config: dict, label: str, key: str, entry: str | None) -> d
     written there, ``result.json`` last.  Any error of this log becomes ``status="error"`` with a one-line reason.
     """
     t0 = time.perf_counter()
-    row = {"log": label, "source": str(source) if not isinstance(source, IOData) else f"<IOData {source.name or ''}>",
+    row = {"log": label, "source": _source_text(source),
            "key": key, "status": "error", "reason": "", "structure": None, "order": None, "n_states": None,
            "fit_mean": None, "gamma_min": None, "n_samples": None, "notes": "", "model_hash": None,
            "model_path": None, "weight_path": None, "t_read": None, "t_fit": None, "t_uncertainty": None,
@@ -211,7 +215,7 @@ def fit_task(source, config: dict, label: str, key: str, entry: str | None) -> d
             _write_entry(Path(entry), res, uw, data, row)
         row["status"] = "ok"
     except Exception as exc:  # noqa: BLE001 -- one bad log must not stop the batch: it becomes an error row
-        row["reason"] = f"{stage}: {_one_line(exc)}"
+        row["reason"] = f"{stage}: {one_line(exc)}"
     row["t_total"] = time.perf_counter() - t0
     if entry is not None:
         try:
@@ -219,7 +223,7 @@ def fit_task(source, config: dict, label: str, key: str, entry: str | None) -> d
             atomic_write(Path(entry) / RESULT_FILE, json.dumps(row, indent=1, default=_jsonable))
         except OSError as exc:
             if row["status"] == "ok":
-                row.update(status="error", reason=f"writing: {_one_line(exc)}")
+                row.update(status="error", reason=f"writing: {one_line(exc)}")
     return row
 
 
@@ -325,8 +329,8 @@ def _finished(entry: Path, key: str) -> dict | None:
 
 
 def _worker_failure(label, source, key, exc) -> dict:
-    return {"log": label, "source": str(source) if not isinstance(source, IOData) else "<IOData>", "key": key,
-            "status": "error", "reason": f"worker: {_one_line(exc)}", "resumed": False}
+    return {"log": label, "source": _source_text(source), "key": key,
+            "status": "error", "reason": f"worker: {one_line(exc)}", "resumed": False}
 
 
 def _run(client, todo, config, progress):

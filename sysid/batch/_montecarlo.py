@@ -16,13 +16,9 @@ import pandas as pd
 
 from .._util import check_int
 from ._engine import open_client
+from ._fit import one_line
 
 __all__ = ["monte_carlo", "MonteCarloResult", "mc_task"]
-
-
-def _one_line(exc: BaseException) -> str:
-    text = str(exc).strip()
-    return f"{type(exc).__name__}: {text.splitlines()[0]}" if text else type(exc).__name__
 
 
 def mc_task(simulate, estimate, entropy, runs) -> list:
@@ -35,7 +31,7 @@ def mc_task(simulate, estimate, entropy, runs) -> list:
             value = estimate(simulate(rng))
             out.append((k, "ok", value, "", time.perf_counter() - t0))
         except Exception as exc:  # noqa: BLE001 -- a failed run is reported, the study goes on
-            out.append((k, "error", None, _one_line(exc), time.perf_counter() - t0))
+            out.append((k, "error", None, one_line(exc), time.perf_counter() - t0))
     return out
 
 

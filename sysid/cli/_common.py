@@ -70,6 +70,14 @@ def _named(path, what: str, exc: BaseException) -> str:
     return msg if path in msg else f"{what} {path}: {msg}"
 
 
+def _raise_named(path, what: str, exc: DataError):
+    """Re-raise the data error *exc* (being handled), with the file's name when its message lacks it."""
+    msg = _named(path, what, exc)
+    if msg == str(exc):
+        raise exc
+    raise DataError(msg) from None
+
+
 @contextlib.contextmanager
 def reading(path, what: str = "file", *, usage_errors: bool = False):
     """Run a file reader: what it raises becomes a :class:`sysid.DataError` that names the file (exit code 1).
@@ -85,10 +93,7 @@ def reading(path, what: str = "file", *, usage_errors: bool = False):
     except OSError:
         raise
     except DataError as exc:
-        msg = _named(path, what, exc)
-        if msg == str(exc):
-            raise
-        raise DataError(msg) from None
+        _raise_named(path, what, exc)
     except UnicodeDecodeError as exc:
         raise DataError(_named(path, what, exc)) from None
     except (ValueError, TypeError) as exc:
@@ -119,10 +124,7 @@ def working_on(path, what: str = "log", *, hint: str = ""):
         msg = " ".join(str(exc).split()) or type(exc).__name__
         raise DataError(f"{what} {path}: the computation failed on its data ({msg}){hint}") from None
     except DataError as exc:
-        msg = _named(path, what, exc)
-        if msg == str(exc):
-            raise
-        raise DataError(msg) from None
+        _raise_named(path, what, exc)
     except ValueError as exc:
         if not _non_finite_message(exc):
             raise
